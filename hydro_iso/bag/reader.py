@@ -5,9 +5,12 @@
 MCAP files are read with the ``mcap`` library directly, from their own summary (schemas,
 channels with QoS and type hash, statistics): rosbags' directory reader pairs metadata.yaml
 topics with MCAP channels by exact QoS equality, so real rosbag2 bags whose two copies differ
-(e.g. the Jazzy talker sample) come out empty there.  SQLite3 (``.db3``) bags are read through
-rosbags.  :meth:`BagReader.decode` turns a message into an object using the schema stored in
-the bag (rosbags' type system), so no ROS package is needed to decode.
+(e.g. the Jazzy talker sample) come out empty there.  SQLite3 (``.db3``) files are read with
+the standard library (:mod:`hydro_iso.bag.sqlite`), not rosbags, whose QoS Enums, "empty
+connection list = all" and metadata-window quirks broke them.  Counts and times come from the
+storage files; where ``metadata.yaml`` disagrees, :attr:`BagReader.warnings` says so.
+:meth:`BagReader.decode` turns a message into an object using the schema stored in the bag
+(rosbags' type system), so no ROS package is needed to decode.
 
 Problems raise :class:`~hydro_iso.bag.errors.BagReadError` (missing, truncated or corrupt file)
 or :class:`~hydro_iso.bag.errors.BagSchemaError` (a schema that cannot be parsed, a non-CDR
@@ -19,6 +22,7 @@ from __future__ import annotations
 import bisect
 import heapq
 import io
+import logging
 import re
 import struct
 import zlib
@@ -37,6 +41,7 @@ from hydro_iso.bag import cdr
 from hydro_iso.bag.errors import BagReadError, BagSchemaError
 from hydro_iso.bag.metadata import METADATA_FILE, BagMetadata, read_metadata
 from hydro_iso.bag.qos import Qos, profiles_from_yaml
+from hydro_iso.bag.sqlite import Db3File
 
 try:
     from zstandard import ZstdError
@@ -55,6 +60,7 @@ _MESSAGE_HEAD: Final = struct.Struct("<HIQQ")  # channel id, sequence, log time,
 _MESSAGE_OP: Final = 0x05
 _CHUNK_OP: Final = 0x06
 _LOG_TIME = itemgetter(1)
+_log = logging.getLogger("hydro_iso.bag")
 
 
 @dataclass(frozen=True)
@@ -133,6 +139,9 @@ class _McapFile:
         self.profile = header.profile
         self.summary = summary
         self.statistics = summary.statistics
+        self.message_count: int = summary.statistics.message_count
+        self.start_ns: int = summary.statistics.message_start_time
+        self.end_ns: int = summary.statistics.message_end_time
 
     def topics(self) -> Iterator[BagTopic]:
         for cid, ch in self.summary.channels.items():
@@ -288,8 +297,9 @@ class BagReader:
         self._stack = ExitStack()
         self._typestore: Any = None
         self._fast: dict[str, Callable[[bytes], cdr.Fields] | None] = {}
-        self._db3: Any = None
         self._mcaps: list[_McapFile] = []
+        self._storage: list[_McapFile | Db3File] = []
+        self.warnings: list[str] = []
         try:
             self._open()
         except BaseException:
@@ -322,12 +332,13 @@ class BagReader:
             raise BagSchemaError(
                 path, f"rosbag2 {self.metadata.compression_mode}-compressed bags are not supported"
             )
-        if all(f.suffix == ".db3" for f in self.files):
-            self._open_db3()
-            return
-        self._mcaps = [_McapFile(f, self._stack) for f in self.files]
+        self._storage = [
+            Db3File(f, self._stack) if f.suffix == ".db3" else _McapFile(f, self._stack)
+            for f in self.files
+        ]
+        self._mcaps = [f for f in self._storage if isinstance(f, _McapFile)]
         topics: dict[str, BagTopic] = {}
-        for f in self._mcaps:
+        for f in self._storage:
             for t in f.topics():
                 if t.name in topics:
                     known = topics[t.name]
@@ -337,34 +348,42 @@ class BagReader:
                 else:
                     topics[t.name] = t
         self.topics: dict[str, BagTopic] = topics
-        stats = [f.statistics for f in self._mcaps if f.statistics.message_count]
-        self.message_count = sum(s.message_count for s in stats)
-        self.start_ns = min((s.message_start_time for s in stats), default=0)
-        self.end_ns = max((s.message_end_time for s in stats), default=0)
+        filled = [f for f in self._storage if f.message_count]
+        self.message_count = sum(f.message_count for f in filled)
+        self.start_ns = min((f.start_ns for f in filled), default=0)
+        self.end_ns = max((f.end_ns for f in filled), default=0)
+        self.warnings = self._disagreements()
+        for w in self.warnings:
+            _log.warning("warning: %s: %s", path, w)
 
-    def _open_db3(self) -> None:
-        from rosbags.rosbag2 import Reader as Rosbag2Reader
-        from rosbags.rosbag2.errors import ReaderError
-
-        bag_dir = self.path if self.path.is_dir() else self.path.parent
-        try:
-            self._db3 = self._stack.enter_context(Rosbag2Reader(bag_dir))
-        except (ReaderError, *_DAMAGE) as err:
-            raise BagReadError(bag_dir, f"cannot open SQLite3 bag ({err})") from err
-        self.topics = {
-            c.topic: BagTopic(
-                name=c.topic, type=c.msgtype, serialization_format="cdr",
-                offered_qos_profiles=tuple(
-                    Qos.from_dict(_rosbags_qos(q)) for q in c.ext.offered_qos_profiles
-                ),
-                type_hash=c.digest, message_count=c.msgcount,
-                schema_encoding=c.msgdef.format.name.lower(), schema_text=c.msgdef.data,
-            )
-            for c in self._db3.connections
-        }
-        self.message_count = self._db3.message_count
-        self.start_ns = self._db3.start_time if self.message_count else 0
-        self.end_ns = self._db3.end_time - 1 if self.message_count else 0
+    def _disagreements(self) -> list[str]:
+        """Where ``metadata.yaml`` and the storage files disagree (the data is believed)."""
+        meta = self.metadata
+        if meta is None:
+            return []
+        out: list[str] = []
+        if meta.message_count != self.message_count:
+            out.append(f"metadata.yaml says {meta.message_count} messages, the storage files "
+                       f"hold {self.message_count}")
+        if self.message_count and meta.message_count and (
+                meta.starting_time_ns != self.start_ns
+                or meta.starting_time_ns + meta.duration_ns != self.end_ns):
+            out.append(
+                f"metadata.yaml says {meta.starting_time_ns} ns + {meta.duration_ns / 1e9:.9g} "
+                f"s, the data spans {self.start_ns} ns + {self.duration_ns / 1e9:.9g} s")
+        listed = {t.name: t.message_count for t in meta.topics}
+        differ = sorted(n for n, t in self.topics.items()
+                        if n in listed and listed[n] != t.message_count)
+        if differ:
+            out.append("per-topic counts differ on " + ", ".join(
+                f"{n} ({listed[n]} listed, {self.topics[n].message_count} stored)"
+                for n in differ[:4]) + (" ..." if len(differ) > 4 else ""))
+        unlisted = sorted(set(self.topics) - set(listed))
+        if unlisted and meta.topics:
+            out.append(f"topics not in metadata.yaml: {', '.join(unlisted[:6])}")
+        if out:
+            out.append("reading what the storage files hold")
+        return ["; ".join(out)] if out else []
 
     # -- context manager ------------------------------------------------------------------
 
@@ -405,10 +424,7 @@ class BagReader:
             BagReadError: corrupt data in a storage file.
         """
         wanted = set(topics) if topics is not None else None
-        if self._db3 is not None:
-            yield from self._db3_messages(wanted, start_ns, end_ns)
-            return
-        streams = [f.messages(wanted, start_ns, end_ns, ordered) for f in self._mcaps]
+        streams = [f.messages(wanted, start_ns, end_ns, ordered) for f in self._storage]
         if len(streams) == 1:
             yield from streams[0]
         elif not ordered:
@@ -416,19 +432,6 @@ class BagReader:
                 yield from stream
         else:
             yield from heapq.merge(*streams, key=_LOG_TIME)
-
-    def _db3_messages(
-        self, wanted: set[str] | None, start_ns: int | None, end_ns: int | None
-    ) -> Iterator[BagMessage]:
-        conns = [c for c in self._db3.connections if wanted is None or c.topic in wanted]
-        file = self.files[0] if len(self.files) == 1 else self.path
-        try:
-            for conn, t, data in self._db3.messages(
-                connections=conns, start=start_ns, stop=end_ns
-            ):
-                yield BagMessage(conn.topic, t, t, 0, bytes(data), file)
-        except _DAMAGE as err:
-            raise BagReadError(file, f"corrupt data ({type(err).__name__}: {err})") from err
 
     def decode(self, message: BagMessage) -> Any:
         """Deserialize a message with the schema stored in the bag (rosbags objects).
@@ -530,16 +533,3 @@ class BagReader:
                 ) from err
         self._registered.add(topic.type)
         return self._typestore
-
-
-def _rosbags_qos(q: Any) -> dict[str, Any]:
-    def t(d: Any) -> dict[str, int]:
-        return {"sec": int(d.sec), "nsec": int(d.nsec)}
-
-    return {
-        "history": int(q.history), "depth": int(q.depth), "reliability": int(q.reliability),
-        "durability": int(q.durability), "deadline": t(q.deadline), "lifespan": t(q.lifespan),
-        "liveliness": int(q.liveliness),
-        "liveliness_lease_duration": t(q.liveliness_lease_duration),
-        "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions),
-    }
