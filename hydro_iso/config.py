@@ -13,12 +13,15 @@ The folder is found in this order: $HYDRO_ISO_CONFIG, the ament index's share/hy
 
 from __future__ import annotations
 
+import difflib
+import math
 import os
+import re
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Final, TypeVar
 
 import yaml
 
@@ -63,26 +66,125 @@ def config_dir() -> Path:
     raise ConfigError("config folder not found; looked in " + ", ".join(map(str, candidates)))
 
 
+class _Loader(yaml.SafeLoader):  # type: ignore[misc]
+    """PyYAML's safe loader with YAML 1.2 floats: ``1.0e9`` and ``1e9`` (no exponent sign)
+    are numbers, as for yaml-cpp and rcl's parameter parser, not strings."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def load_yaml_text(text: str) -> Any:
+    """Parse YAML text with :class:`_Loader` (raises ``yaml.YAMLError``)."""
+    return yaml.load(text, Loader=_Loader)
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
 def read_yaml(path: Path) -> dict[str, Any]:
+    """A YAML file whose top level is a mapping.
+
+    Raises:
+        ConfigError: unreadable, not UTF-8 text (a binary file), not YAML, or not a mapping.
+    """
     try:
-        data = yaml.safe_load(path.read_text())
+        raw = path.read_bytes()
     except OSError as err:
-        raise ConfigError(f"{path}: cannot read: {err.strerror}") from err
+        raise ConfigError(f"{path}: cannot read: {err.strerror or err}") from err
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a YAML text file (byte {err.start} is not UTF-8; "
+                          "a binary file?)") from err
+    if "\x00" in text:
+        raise ConfigError(f"{path}: not a YAML text file (it contains NUL bytes)")
+    try:
+        data = load_yaml_text(text)
     except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(err, "problem", None) or err
+        raise ConfigError(f"{path}: not valid YAML{where}: {_one_line(problem)}") from err
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping at the top level")
+        raise ConfigError(f"{path}: expected a mapping at the top level, got "
+                          f"{type(data).__name__}")
     return data
 
 
-def ros_parameters(data: Mapping[str, Any], node: str) -> dict[str, Any]:
-    """The ``ros__parameters`` of ``node`` (also accepts ``/node`` and ``/**``)."""
+def did_you_mean(name: str, known: Sequence[str] | set[str]) -> str:
+    """`` (did you mean 'x'?)`` for the closest known name, or ``""``."""
+    close = difflib.get_close_matches(name, sorted(known), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def check_keys(values: Mapping[str, Any], known: set[str], where: str, what: str) -> None:
+    """Raise :class:`ConfigError` naming the first unknown key, with a suggestion."""
+    unknown = [str(k) for k in values if k not in known]
+    if unknown:
+        first = unknown[0]
+        more = f" (and {len(unknown) - 1} more: {', '.join(unknown[1:])})" if unknown[1:] else ""
+        raise ConfigError(f"{where}: unknown {what} {first!r}{did_you_mean(first, known)}"
+                          f"{more}; known: {', '.join(sorted(known))}")
+
+
+def number(value: Any, name: str, where: str, *, lo: float = -math.inf, hi: float = math.inf,
+           lo_open: bool = False, hi_open: bool = False, unit: str = "") -> float:
+    """``value`` as a finite float in the range, else :class:`ConfigError` naming ``name``."""
+    u = f" {unit}" if unit else ""
+    at = f"{where}: " if where else ""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{at}{name} = {value!r} is not a number{u and f' ({unit})'}")
+    v = float(value)
+    rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}{u}"
+    if not math.isfinite(v):
+        raise ConfigError(f"{at}{name} = {v} is not finite; allowed {rng}")
+    if v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi):
+        raise ConfigError(f"{at}{name} = {v:g}{u} is out of range; allowed {rng}")
+    return v
+
+
+def ros_parameters(data: Mapping[str, Any], node: str, where: str = "") -> dict[str, Any]:
+    """The ``ros__parameters`` of ``node`` (also accepts ``/node`` and ``/**``).
+
+    With ``where`` (the file name), a section that is not ``{ros__parameters: {...}}`` is a
+    :class:`ConfigError`.
+    """
     out: dict[str, Any] = {}
     for key in ("/**", node, f"/{node}"):
         section = data.get(key)
-        if isinstance(section, dict):
-            out.update(section.get("ros__parameters", {}) or {})
+        if section is None:
+            continue
+        if not isinstance(section, dict):
+            if where:
+                raise ConfigError(f"{where}: {key}: expected a mapping with ros__parameters, "
+                                  f"got {type(section).__name__}")
+            continue
+        if where:
+            check_keys(section, {"ros__parameters"}, where, f"key under {key}")
+        params = section.get("ros__parameters", {}) or {}
+        if not isinstance(params, dict):
+            if where:
+                raise ConfigError(f"{where}: {key}.ros__parameters: expected a mapping, got "
+                                  f"{type(params).__name__}")
+            continue
+        out.update(params)
     return out
+
+
+def check_sections(data: Mapping[str, Any], nodes: Sequence[str], where: str) -> None:
+    """Every top-level key of a parameter file is one of ``nodes`` (or ``/node``, ``/**``),
+    and at least one of them is there."""
+    known = {"/**", *nodes, *(f"/{n}" for n in nodes)}
+    check_keys(data, known, where, "node section")
+    if not any(k in data for k in known):
+        raise ConfigError(f"{where}: no parameters for {' or '.join(nodes)} (expected "
+                          f"'{nodes[0]}: ros__parameters: ...')")
 
 
 def pick(cls: type[T], values: Mapping[str, Any], where: str) -> T:
@@ -98,9 +200,7 @@ def check_known(values: Mapping[str, Any], node: str, where: str) -> None:
     for cls in NODE_SECTIONS.get(node, ()):
         known |= {f.name for f in fields(cls)}
     extra = {"case", "controller", "mode", "seed", "deadline_periods"}
-    unknown = sorted(set(values) - known - extra)
-    if unknown:
-        raise ConfigError(f"{where}: unknown parameter(s) for {node}: {', '.join(unknown)}")
+    check_keys(values, known | extra, where, f"parameter of {node}")
 
 
 @dataclass(frozen=True)
@@ -113,8 +213,10 @@ class Settings:
 def load_settings(path: Path | None = None) -> Settings:
     path = path or config_dir() / "hydro_iso.yaml"
     data = read_yaml(path)
-    plant_vals = ros_parameters(data, "plant")
-    ctrl_vals = ros_parameters(data, "controller")
+    check_sections(data, tuple(NODE_SECTIONS), str(path))
+    plant_vals = ros_parameters(data, "plant", str(path))
+    ctrl_vals = ros_parameters(data, "controller", str(path))
+    ros_parameters(data, "ground_emulator", str(path))
     for node, vals in (("plant", plant_vals), ("controller", ctrl_vals)):
         check_known(vals, node, str(path))
     return Settings(pick(PlantParams, plant_vals, str(path)),
@@ -141,7 +243,10 @@ def load_controller(name: str, rate_hz: float | None = None) -> ControllerParams
     if not path.is_file():
         raise ConfigError(f"controller {name!r}: no such preset or file ({path}); presets: "
                           + ", ".join(["none", *preset_names("controllers")]))
-    vals = ros_parameters(read_yaml(path), "controller")
+    data = read_yaml(path)
+    check_sections(data, ("controller",), str(path))
+    vals = ros_parameters(data, "controller", str(path))
+    check_known(vals, "controller", str(path))
     if rate_hz is not None:
         vals["control_rate_hz"] = float(rate_hz)
     return pick(ControllerParams, vals, str(path))
@@ -155,21 +260,164 @@ class Case:
     steady_start_s: float
 
 
-def load_case(name: str, duration_s: float | None = None) -> Case:
-    """A ground-motion preset from ``config/cases`` or a YAML file path."""
+CASE_KEYS: Final = {"description", "duration_s", "steady_start_s", "ramp_s", "components",
+                    "name"}
+COMPONENT_KEYS: Final = {
+    "sine": ({"amplitude_m", "frequency_hz"}, {"phase_rad"}),
+    "random": ({"max_amplitude_m"}, {"band_hz", "seed", "duration_s"}),
+    "chirp": ({"amplitude_m", "f0_hz", "f1_hz", "sweep_s"}, set()),
+}
+"""Component type -> (required keys, optional keys), besides ``type``."""
+MAX_AMPLITUDE_M: Final = 1e-2
+"""Largest ground amplitude accepted: 1 cm, 100 times the actuator's 100 um stroke (beyond it
+the isolator only saturates; a larger value is a unit mistake, e.g. um written as m)."""
+MAX_DURATION_S: Final = 1e5
+"""The schema's limit of ``duration_s`` (LoopParams); memory usually limits first."""
+MIN_SAMPLES: Final = 10
+"""A run needs this many samples at least (a steady-state window and a spectrum)."""
+SIMULATE_BYTES_PER_SAMPLE: Final = 12_000
+"""Peak memory of ``hydro-iso simulate`` (controlled and passive runs) per sample, with
+margin: measured 5.1 kB (case2) and 10.2 kB (random) per 1 kHz sample from the peak RSS
+of 20 s and 60 s runs (nonlinear plant, 2 substeps)."""
+MEMORY_FRACTION: Final = 0.8
+"""Fraction of the machine's available memory a run may plan to use."""
+
+
+def available_memory_bytes() -> int:
+    """``MemAvailable`` of /proc/meminfo, else the physical memory."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+def check_samples(duration_s: float, rate_hz: float, where: str,
+                  bytes_per_sample: float = SIMULATE_BYTES_PER_SAMPLE) -> int:
+    """The number of samples of a run, checked against :data:`MIN_SAMPLES` and the memory
+    the machine has (estimated before anything is allocated).
+
+    Raises:
+        ConfigError: too short, or more samples than :data:`MEMORY_FRACTION` of the available
+            memory holds at ``bytes_per_sample``.
+    """
+    n = duration_s * rate_hz
+    if n < MIN_SAMPLES:
+        raise ConfigError(f"{where}: {duration_s:g} s at {rate_hz:g} Hz is {n:.3g} samples; "
+                          f"a run needs at least {MIN_SAMPLES} (>= {MIN_SAMPLES / rate_hz:g} s)")
+    avail = available_memory_bytes()
+    limit = MEMORY_FRACTION * avail / bytes_per_sample
+    if n > limit:
+        raise ConfigError(
+            f"{where}: {duration_s:g} s at {rate_hz:g} Hz needs about "
+            f"{n * bytes_per_sample / 2**30:.3g} GiB ({bytes_per_sample / 1e3:.0f} kB per "
+            f"sample); this machine has {avail / 2**30:.3g} GiB available: at most "
+            f"{limit / rate_hz:.4g} s")
+    return round(n)
+
+
+def _component(comp: Any, i: int, where: str, nyquist_hz: float) -> dict[str, Any]:
+    """One validated ``components`` entry (numbers as floats)."""
+    w = f"{where}: components[{i}]"
+    if not isinstance(comp, dict):
+        raise ConfigError(f"{w}: expected a mapping with a type, got {type(comp).__name__}")
+    kind = comp.get("type")
+    if kind not in COMPONENT_KEYS:
+        raise ConfigError(f"{w}: type = {kind!r} is not one of {', '.join(COMPONENT_KEYS)}"
+                          + (did_you_mean(kind, set(COMPONENT_KEYS))
+                             if isinstance(kind, str) else ""))
+    required, optional = COMPONENT_KEYS[kind]
+    check_keys(comp, required | optional | {"type"}, f"{w} ({kind})", "key")
+    missing = sorted(required - set(comp))
+    if missing:
+        raise ConfigError(f"{w} ({kind}): missing key {missing[0]!r}")
+    f_hi = nyquist_hz
+    band = f"below the Nyquist frequency {nyquist_hz:g} Hz" if math.isfinite(nyquist_hz) else ""
+    out: dict[str, Any] = {"type": kind}
+    for key in sorted(set(comp) - {"type"}):
+        v = comp[key]
+        if key in ("amplitude_m", "max_amplitude_m"):
+            out[key] = number(v, key, w, lo=0.0, hi=MAX_AMPLITUDE_M, unit="m")
+        elif key in ("frequency_hz", "f0_hz", "f1_hz"):
+            out[key] = number(v, key, w, lo=0.0, hi=f_hi, lo_open=True, hi_open=True,
+                              unit="Hz" + (f", {band}" if band else ""))
+        elif key == "phase_rad":
+            out[key] = number(v, key, w, unit="rad")
+        elif key in ("sweep_s", "duration_s"):
+            out[key] = number(v, key, w, lo=0.0, hi=MAX_DURATION_S, lo_open=True, unit="s")
+        elif key == "seed":
+            seed = number(v, key, w, lo=0, hi=2**32 - 1)
+            if seed != int(seed):
+                raise ConfigError(f"{w}: seed = {v!r} is not an integer")
+            out[key] = int(seed)
+        elif key == "band_hz":
+            if not isinstance(v, list) or len(v) != 2:
+                raise ConfigError(f"{w}: band_hz = {v!r} is not a pair [low_hz, high_hz]")
+            lo = number(v[0], "band_hz[0]", w, lo=0.0, hi=f_hi, hi_open=True, unit="Hz")
+            hi = number(v[1], "band_hz[1]", w, lo=0.0, hi=f_hi, lo_open=True, hi_open=True,
+                        unit="Hz" + (f", {band}" if band else ""))
+            if not lo < hi:
+                raise ConfigError(f"{w}: band_hz = [{lo:g}, {hi:g}] Hz is empty (low < high)")
+            out[key] = [lo, hi]
+    return out
+
+
+def load_case(name: str, duration_s: float | None = None, rate_hz: float | None = None,
+              *, bytes_per_sample: float = SIMULATE_BYTES_PER_SAMPLE) -> Case:
+    """A ground-motion preset from ``config/cases`` or a YAML file path, validated.
+
+    Every key is checked against the schema (:data:`CASE_KEYS`, :data:`COMPONENT_KEYS`):
+    unknown keys (with a suggestion), non-numbers, non-finite values, amplitudes beyond
+    :data:`MAX_AMPLITUDE_M`, ``steady_start_s`` not below the file's ``duration_s``; with
+    ``rate_hz``, frequencies at or above Nyquist and runs the memory cannot hold
+    (:func:`check_samples`).  ``duration_s`` overrides the file's; when it is shorter than
+    the file's ``steady_start_s``, the steady state starts at half the duration.
+
+    Raises:
+        ConfigError: the file is missing or invalid; the message names the file and the key.
+    """
     path = _resolve(name, "cases")
     if not path.is_file():
         raise ConfigError(f"case {name!r}: no such preset or file ({path}); presets: "
                           + ", ".join(preset_names("cases")))
     data = read_yaml(path)
-    dur = float(duration_s if duration_s is not None else data.get("duration_s", 3.0))
-    try:
-        motion = from_dict({"name": path.stem, **data}, duration_s=dur)
-    except GroundSpecError as err:
-        raise ConfigError(f"{path}: {err}") from err
-    steady = float(data.get("steady_start_s", min(1.5, 0.5 * dur)))
+    where = str(path)
+    check_keys(data, CASE_KEYS, where, "key")
+    for key in ("description", "name"):
+        if key in data and not isinstance(data[key], str):
+            raise ConfigError(f"{where}: {key} = {data[key]!r} is not a string")
+    file_dur = number(data.get("duration_s", 3.0), "duration_s", where, lo=0.0,
+                      hi=MAX_DURATION_S, lo_open=True, unit="s")
+    if duration_s is not None:
+        dur = number(duration_s, "--duration", where, lo=0.0, hi=MAX_DURATION_S,
+                     lo_open=True, unit="s")
+    else:
+        dur = file_dur
+    steady_default = min(1.5, 0.5 * file_dur)
+    steady = number(data.get("steady_start_s", steady_default), "steady_start_s", where,
+                    lo=0.0, unit="s")
+    if steady >= file_dur:
+        raise ConfigError(f"{where}: steady_start_s = {steady:g} s is not before the end "
+                          f"of the run (duration_s = {file_dur:g} s)")
     if steady >= dur:
         steady = 0.5 * dur
+    ramp = number(data.get("ramp_s", 0.1), "ramp_s", where, lo=0.0, hi=MAX_DURATION_S,
+                  unit="s")
+    comps = data.get("components", []) or []
+    if not isinstance(comps, list):
+        raise ConfigError(f"{where}: components = {comps!r:.60} is not a list")
+    nyquist = 0.5 * rate_hz if rate_hz is not None else math.inf
+    clean = [_component(c, i, where, nyquist) for i, c in enumerate(comps)]
+    if rate_hz is not None:
+        check_samples(dur, rate_hz, where, bytes_per_sample)
+    try:
+        motion = from_dict({"name": path.stem, **data, "ramp_s": ramp, "components": clean},
+                           duration_s=dur)
+    except (GroundSpecError, ValueError, TypeError) as err:
+        raise ConfigError(f"{path}: {err}") from err
     return Case(path.stem, motion, dur, steady)
 
 

@@ -6,13 +6,14 @@ import argparse
 import json
 import math
 import sys
+import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hydro_iso.config import ConfigError, load_controller, load_settings
-from hydro_iso.core.params import ControllerParams, ParameterError, with_changes
+from hydro_iso.config import ConfigError, load_controller, load_settings, number
+from hydro_iso.core.params import ControllerParams, ParameterError, check_rate, with_changes
 
 
 def add_model_arguments(parser: argparse.ArgumentParser, *, plant: bool = True) -> None:
@@ -39,9 +40,17 @@ class Model:
 
 
 def load_model(args: argparse.Namespace) -> Model:
+    """Settings, controller and rate of the model options, each checked (ConfigError or
+    ParameterError naming the option); ``--plot`` paths are checked to be writable."""
+    if getattr(args, "plot", None) is not None:
+        check_output_file(args.plot, "--plot")
+    if args.rate is not None:
+        number(args.rate, "--rate", "", lo=0.0, hi=MAX_RATE_HZ, lo_open=True, unit="Hz")
     settings = load_settings(args.config)
     ctrl = load_controller(args.controller, args.rate)
-    rate = float(args.rate or (ctrl.control_rate_hz if ctrl else settings.loop.rate_hz))
+    rate = float(args.rate if args.rate is not None
+                 else (ctrl.control_rate_hz if ctrl else settings.loop.rate_hz))
+    check_rate(rate, settings.plant, "--rate")
     if args.driver_gain is not None:
         plant = with_changes(settings.plant, valve_driver_a_per_v=args.driver_gain)
         settings = type(settings)(plant, settings.sensor, settings.loop)
@@ -89,10 +98,115 @@ def table(rows: Iterable[Sequence[object]], header: Sequence[str] | None = None)
     return "\n".join(lines)
 
 
-def fail(command: str, err: Exception) -> int:
+def one_line(err: object) -> str:
+    """``err`` as one line (library messages may span several)."""
+    return " ".join(str(err).split())
+
+
+def fail(command: str, err: Exception | str) -> int:
     """One line on stderr, no traceback; exit code 2."""
-    print(f"hydro-iso {command}: {err}", file=sys.stderr)
+    print(f"hydro-iso {command}: {one_line(err)}", file=sys.stderr)
     return 2
 
 
 USER_ERRORS = (ConfigError, ParameterError, OSError)
+
+MAX_RATE_HZ = 1e5
+"""Largest sample rate (LoopParams.rate_hz's range)."""
+RT_PRIORITY_RANGE = (0, 99)
+"""SCHED_FIFO priorities on Linux are 1..99; 0 means normal scheduling."""
+RUN_BYTES_PER_SAMPLE = 16_000
+"""Peak memory of ``hydro-iso run`` per sample (all processes, with margin): the offline
+controlled and passive references of :data:`hydro_iso.config.SIMULATE_BYTES_PER_SAMPLE`
+plus the plant's and controller's per-sample logs."""
+
+
+def _writable_dir(d: Path, flag: str, path: Path) -> None:
+    if not d.exists():
+        raise ConfigError(f"{flag} {path}: folder {d} does not exist")
+    if not d.is_dir():
+        raise ConfigError(f"{flag} {path}: {d} is not a folder")
+    try:  # try it: os.access says yes to root, also on /proc or a read-only mount
+        with tempfile.TemporaryFile(dir=d):
+            pass
+    except OSError as err:
+        raise ConfigError(f"{flag} {path}: folder {d} is not writable "
+                          f"({err.strerror or err})") from err
+
+
+def _nearest_existing(path: Path) -> Path:
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_output_file(path: Path, flag: str) -> None:
+    """A file to (over)write: not a folder, in a writable folder (created if missing)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{flag} {path}: is a folder, expected a file name")
+    if path.exists() and not path.is_file():
+        raise ConfigError(f"{flag} {path}: exists and is not a regular file")
+    base = _nearest_existing(path.parent)
+    _writable_dir(base, flag, path)
+
+
+def check_output_dir(path: Path, flag: str) -> None:
+    """A folder to write files into: an existing writable folder, or creatable."""
+    path = Path(path)
+    if path.exists():
+        if not path.is_dir():
+            raise ConfigError(f"{flag} {path}: exists and is not a folder")
+        _writable_dir(path, flag, path)
+        return
+    _writable_dir(_nearest_existing(path), flag, path)
+
+
+def check_new_dir(path: Path, flag: str) -> None:
+    """A folder to create (a bag): must not exist (or be an empty folder), in a writable
+    folder."""
+    path = Path(path)
+    if path.exists():
+        if not path.is_dir():
+            raise ConfigError(f"{flag} {path}: exists and is not a folder")
+        if any(path.iterdir()):
+            raise ConfigError(f"{flag} {path}: already exists and is not empty (choose a new "
+                              "name or remove it)")
+        _writable_dir(path, flag, path)
+        return
+    _writable_dir(_nearest_existing(path), flag, path)
+
+
+def check_rt_priority(value: int, flag: str = "--rt-priority") -> None:
+    lo, hi = RT_PRIORITY_RANGE
+    if not lo <= value <= hi:
+        raise ConfigError(f"{flag} {value}: allowed {lo} (normal scheduling) to {hi} "
+                          "(SCHED_FIFO)")
+
+
+def check_run_arguments(args: argparse.Namespace) -> None:
+    """Every argument of ``hydro-iso run``, before any process starts or memory is taken.
+
+    Raises:
+        ConfigError, ParameterError: the first bad argument, named.
+    """
+    from hydro_iso.config import load_case
+
+    settings = load_settings()
+    rate = settings.loop.rate_hz
+    if args.rate is not None:
+        rate = number(args.rate, "--rate", "", lo=0.0, hi=MAX_RATE_HZ, lo_open=True,
+                      unit="Hz")
+        check_rate(rate, settings.plant, "--rate")
+    if args.duration is not None:
+        number(args.duration, "--duration", "", lo=0.0, lo_open=True, unit="s")
+    check_rt_priority(args.rt_priority)
+    if args.record is not None:
+        check_new_dir(args.record, "--record")
+    if args.work_dir is not None:
+        check_output_dir(args.work_dir, "--work-dir")
+    if args.ground_bag is not None and not Path(args.ground_bag).exists():
+        raise ConfigError(f"--ground-bag {args.ground_bag}: no such file or folder")
+    load_case(args.case, args.duration, rate, bytes_per_sample=RUN_BYTES_PER_SAMPLE)
+    load_controller(args.controller, rate)
