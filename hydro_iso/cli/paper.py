@@ -61,8 +61,9 @@ def implied_driver_gain(plant: Any, ctrl: Any, rise_s: float) -> float:
 def run(args: argparse.Namespace) -> int:
     from hydro_iso.analysis.transmissibility import step_info
     from hydro_iso.config import load_case, load_controller, load_settings
+    from hydro_iso.core.envelope import blocked_load_pressure_pa, max_static_stroke_m
     from hydro_iso.core.loop import command_step, simulate, summarize
-    from hydro_iso.core.lti import report
+    from hydro_iso.core.lti import passive_closed_form, report
     from hydro_iso.core.params import with_changes
 
     try:
@@ -89,12 +90,15 @@ def run(args: argparse.Namespace) -> int:
                     "sqrt(K_L/M)/2pi = 141.9 Hz; the oil adds A_p^2/K_ce = 1414 N s/m damping"))
     rows.append(Row("closed loop stable (Tab. 2)", "stable",
                     f"paper gains: {'stable' if rep_p.stable else 'UNSTABLE'} "
-                    f"(GM {rep_p.gain_margin_db:.1f} dB); tuned: "
+                    f"(GM {rep_p.gain_margin_db:.1f} dB, min|1+L| "
+                    f"{rep_p.min_return_difference:.2f}); tuned: "
                     f"{'stable' if rep_t.stable else 'UNSTABLE'} "
-                    f"(GM {rep_t.gain_margin_db:.1f} dB, PM {rep_t.phase_margin_deg:.0f} deg)",
+                    f"(GM {rep_t.gain_margin_db:.1f} dB, PM {rep_t.phase_margin_deg:.0f} deg, "
+                    f"min|1+L| {rep_t.min_return_difference:.2f})",
                     _verdict(rep_p.stable),
-                    "with error in V (8 mV/um) and output in V to a 2 mA/V driver, K_i=64776 "
-                    "gives a ~180 Hz crossover on top of the lightly damped 142 Hz mode"))
+                    "stability from the closed-loop poles; with error in V (8 mV/um) and output "
+                    "in V to a 2 mA/V driver, K_i=64776 gives a ~180 Hz crossover on top of the "
+                    "lightly damped 142 Hz mode"))
     rows.append(Row("isolation band (|T|<1)", "up to ~30 Hz",
                     f"paper gains: {'unstable' if not rep_p.stable else f'{rep_p.band_hz:.1f} Hz'}"
                     f"; tuned: {rep_t.band_low_hz:.2g}-{rep_t.band_hz:.1f} Hz",
@@ -104,6 +108,32 @@ def run(args: argparse.Namespace) -> int:
                     f"{1 - rep_t.iso_pct_at['20'] / 100:.3f}, 30 Hz "
                     f"{1 - rep_t.iso_pct_at['30'] / 100:.3f}; peak {rep_t.peak:.1f} at "
                     f"{rep_t.peak_hz:.0f} Hz vs passive {rep_passive.peak:.1f}"))
+
+    # the mount damping reading: C (Sec. 3.5, zeta_m) and B (Tab. 1) as two terms or as one
+    one_term = with_changes(plant, friction_n_s_per_m=0.0)
+    rep_one = report(one_term, None, s.sensor, rate)
+    rep_one_t = report(one_term, tuned, s.sensor, rate)
+    eq15 = passive_closed_form(with_changes(one_term, piston_area_m2=1e-12),
+                               np.geomspace(100.0, 200.0, 4001))
+    data["mount_damping"] = {
+        "default_reading": "C + B (two terms)",
+        "c_n_s_per_m": plant.mount_damping_n_s_per_m, "b_n_s_per_m": plant.friction_n_s_per_m,
+        "oil_n_s_per_m": plant.piston_area_m2 ** 2 / plant.flow_pressure_coeff_m3_per_s_per_pa,
+        "passive_peak_two_terms": rep_passive.peak, "passive_peak_one_term": rep_one.peak,
+        "passive_peak_eq15_alone": float(np.max(np.abs(eq15))),
+        "tuned_on_one_term": rep_one_t.to_json()}
+    rows.append(Row("passive peak (Fig. 5)", "~25 (Eq. 15, zeta_m 0.02)",
+                    f"C + B (default): {rep_passive.peak:.1f}; C alone (B = 0): "
+                    f"{rep_one.peak:.1f}; Eq. 15 alone: {np.max(np.abs(eq15)):.1f}",
+                    "reading-dependent",
+                    f"C = 2 zeta_m w_m M = {plant.mount_damping_n_s_per_m:.0f} N s/m (Sec. 3.5) "
+                    f"and B = {plant.friction_n_s_per_m:.0f} N s/m (Tab. 1) are most likely the "
+                    "same friction term (Eq. 8's F_f, Eq. 10's C s x, Fig. 3's B); the defaults "
+                    "add them "
+                    "(the conservative reading for isolation at the mode is the other one: with "
+                    f"B = 0 the tuned loop has peak {rep_one_t.peak:.1f}, min|1+L| "
+                    f"{rep_one_t.min_return_difference:.2f}); set friction_n_s_per_m: 0 for the "
+                    "one-term reading"))
 
     # Tab. 2 step response, for the driver gain the table implies
     drv = implied_driver_gain(plant, paper, 0.337)
@@ -137,11 +167,13 @@ def run(args: argparse.Namespace) -> int:
                 sims[f"{cname}/{ctrl_name}/{kind}"] = (r, p, summ)
     data["cases"] = {k: v[2].to_json() for k, v in sims.items()}
     claims = {"case1": 80.0, "case2": 65.0}
+    p_blocked = blocked_load_pressure_pa(plant, plant.valve_max_current_a)
     for cname, target in claims.items():
         parts = []
         for key in (f"{cname}/paper/linear", f"{cname}/tuned/linear", f"{cname}/tuned/nonlinear"):
             summ = sims[key][2]
-            parts.append(f"{key.split('/', 1)[1]} {summ.isolation_pct:.1f} %")
+            parts.append(f"{key.split('/', 1)[1]} "
+                         + (f"{summ.isolation_pct:.1f} %" if summ.stable else "unstable"))
         best_lin = sims[f"{cname}/tuned/linear"][2]
         best_nl = sims[f"{cname}/tuned/nonlinear"][2]
         amp = 20e-6 if cname == "case1" else 10e-6
@@ -154,8 +186,11 @@ def run(args: argparse.Namespace) -> int:
                         f"cancelling {amp * 1e6:.0f} um needs {need_i * 1e3:.1f} mA "
                         f"(limit {plant.valve_max_current_a * 1e3:.0f}) and "
                         f"{need_p / 1e5:.0f} bar (supply {plant.supply_pressure_pa / 1e5:.0f}); "
-                        f"nonlinear stroke is capped near A_p P_S/K_L = "
-                        f"{plant.max_static_stroke_m * 1e6:.1f} um; tuned saturation "
+                        f"nonlinear stroke is capped near A_p P_L,blocked(20 mA)/K_L = "
+                        f"{max_static_stroke_m(plant) * 1e6:.2f} um (the underlapped valve's "
+                        f"blocked-port pressure, {p_blocked / 1e5:.0f} bar = "
+                        f"{p_blocked / plant.supply_pressure_pa:.2f} P_S, not the supply); "
+                        "tuned saturation "
                         f"{best_nl.saturated}"))
     max_stroke = max(v[2].max_stroke_m for k, v in sims.items() if "/tuned/" in k)
     max_stroke_p = max(v[2].max_stroke_m for k, v in sims.items() if "/paper/" in k)
@@ -175,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
         summ = summarize(r, p, pl, c2.steady_start_s)
         drv_rows.append({"driver_a_per_v": gain, "stable": rp.stable,
                          "gain_margin_db": rp.gain_margin_db,
+                         "min_return_difference": rp.min_return_difference,
                          "iso_5hz_pct": rp.iso_pct_at["5"], "iso_20hz_pct": rp.iso_pct_at["20"],
                          "case2_linear_isolation_pct": summ.isolation_pct})
     data["paper_gains_vs_driver_gain"] = drv_rows
@@ -188,6 +224,7 @@ def run(args: argparse.Namespace) -> int:
             rate_rows.append({"controller": name, "rate_hz": r_hz, "stable": rp.stable,
                               "gain_margin_db": rp.gain_margin_db,
                               "phase_margin_deg": rp.phase_margin_deg,
+                              "min_return_difference": rp.min_return_difference,
                               "iso_5hz_pct": rp.iso_pct_at["5"],
                               "iso_20hz_pct": rp.iso_pct_at["20"],
                               "iso_30hz_pct": rp.iso_pct_at["30"], "peak": rp.peak})
@@ -205,15 +242,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"- {row.claim}: {row.note}")
     print("\npaper gains (Kp 0.981, Ki 64776) against the valve driver gain (linear plant):")
     print(table([(f"{d['driver_a_per_v'] * 1e3:.4g} mA/V", d["stable"], d["gain_margin_db"],
-                  d["iso_5hz_pct"], d["iso_20hz_pct"], d["case2_linear_isolation_pct"])
-                 for d in drv_rows],
-                ("driver", "stable", "GM dB", "iso 5 Hz %", "iso 20 Hz %", "case2 sim %")))
+                  d["min_return_difference"], d["iso_5hz_pct"], d["iso_20hz_pct"],
+                  d["case2_linear_isolation_pct"]) for d in drv_rows],
+                ("driver", "stable", "GM dB", "min|1+L|", "iso 5 Hz %", "iso 20 Hz %",
+                 "case2 sim %")))
     print("\nachievable isolation against the control rate (linear plant, one sample delay):")
     print(table([(d["controller"], d["rate_hz"], d["stable"], d["gain_margin_db"],
-                  d["phase_margin_deg"], d["iso_5hz_pct"], d["iso_20hz_pct"], d["iso_30hz_pct"],
-                  d["peak"]) for d in rate_rows],
-                ("design", "rate Hz", "stable", "GM dB", "PM deg", "iso 5", "iso 20", "iso 30",
-                 "peak |T|")))
+                  d["phase_margin_deg"], d["min_return_difference"], d["iso_5hz_pct"],
+                  d["iso_20hz_pct"], d["iso_30hz_pct"], d["peak"]) for d in rate_rows],
+                ("design", "rate Hz", "stable", "GM dB", "PM deg", "min|1+L|", "iso 5",
+                 "iso 20", "iso 30", "peak |T|")))
     if "figures" in data:
         print("\nfigures:", ", ".join(data["figures"]))
     return 0

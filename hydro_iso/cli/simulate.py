@@ -30,13 +30,17 @@ def run(args: argparse.Namespace) -> int:
     from hydro_iso.config import load_case
     from hydro_iso.core.loop import simulate, summarize
     from hydro_iso.core.lti import closed_loop_poles
+    from hydro_iso.core.stability import FadedOut, free_decay, tail_s, truncate
 
     try:
         model = load_model(args)
-        case = load_case(args.case, args.duration)
+        case = load_case(args.case, args.duration, model.rate_hz)
         s = model.settings
-        run_ = simulate(case.motion, case.duration_s, model.rate_hz, s.plant, model.ctrl,
+        # the run, then the ground faded to rest: a stable loop decays, a limit cycle does not
+        faded = FadedOut((), source=case.motion, stop_s=case.duration_s)
+        full = simulate(faded, case.duration_s + tail_s(), model.rate_hz, s.plant, model.ctrl,
                         s.sensor, args.plant, int(s.loop.substeps))
+        run_ = truncate(full, round(case.duration_s * model.rate_hz))
         passive = simulate(case.motion, case.duration_s, model.rate_hz, s.plant, None, s.sensor,
                            args.plant, int(s.loop.substeps))
     except USER_ERRORS as err:
@@ -44,11 +48,19 @@ def run(args: argparse.Namespace) -> int:
     summary = summarize(run_, passive, s.plant, case.steady_start_s)
     linear_stable = (True if model.ctrl is None else
                      bool(abs(closed_loop_poles(s.plant, model.ctrl, model.rate_hz)).max() < 1.0))
+    decay = free_decay(full, case.duration_s, case.steady_start_s)
+    stable = summary.stable and linear_stable and not decay.self_sustained
     result = {
         "case": case.name, "plant": args.plant, "controller": args.controller,
         "rate_hz": model.rate_hz, "duration_s": case.duration_s,
         "valve_driver_a_per_v": s.plant.valve_driver_a_per_v,
-        **summary.to_json(), "linear_loop_stable": linear_stable,
+        **summary.to_json(),
+        # no isolation figure for an unstable loop (it has no steady state to isolate with)
+        "isolation_pct": summary.isolation_pct if stable else None,
+        "stable": stable, "bounded_time_response": summary.stable,
+        "linear_loop_stable": linear_stable,
+        "self_sustained_oscillation": decay.self_sustained,
+        "free_decay": decay.to_json(),
     }
     if args.plot is not None:
         from hydro_iso.analysis.plots import plot_time_response

@@ -55,40 +55,74 @@ def passive_mode_hz(prm: PlantParams) -> float:
     return float(np.abs(osc[np.argmin(zeta)]) / (2.0 * math.pi))
 
 
-def loop_response(prm: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams,
-                  rate_hz: float, freq_hz: FloatArray) -> LoopResponse:
+@dataclass(frozen=True)
+class PlantResponse:
+    """The sampled plant at ``freq_hz``: stroke per unit ground motion and per ampere held.
+
+    Independent of the controller, so a design search evaluates it once per plant."""
+
+    freq_hz: FloatArray
+    rate_hz: float
+    stroke_per_ground: FloatArray  # complex, valve current zero
+    stroke_per_current_m_per_a: FloatArray  # complex, current zero-order held
+
+
+def plant_response(prm: PlantParams, rate_hz: float, freq_hz: FloatArray) -> PlantResponse:
     dt = 1.0 / rate_hz
     f = np.asarray(freq_hz, dtype=float)
     w = 2.0 * math.pi * f
     z = np.exp(1j * w * dt)
-    zinv = 1.0 / z
     phi, g_hold, H = LinearPlant(prm, dt).matrices
     n = phi.shape[0]
-    eye = np.eye(n)
-    yg = np.empty(f.size, dtype=complex)
-    yi = np.empty(f.size, dtype=complex)
-    for k in range(f.size):
-        res = np.linalg.inv(z[k] * eye - phi)
-        # sampled x_g = 1, v_g = j w at t_k and z times that at t_k+1
-        ground_in = H @ np.array([1.0, 1j * w[k], z[k], 1j * w[k] * z[k]])
-        yg[k] = (res @ ground_in)[3] - 1.0  # stroke = x_m - x_g per unit x_g
-        yi[k] = (res @ g_hold)[3]  # stroke per ampere held
-    passive = yg + 1.0
-    if ctrl is None:
-        return LoopResponse(f, passive, passive, np.zeros_like(passive))
+    # (z I - Phi)^-1 for every frequency at once
+    res = np.linalg.inv(z[:, None, None] * np.eye(n)[None] - phi[None])
+    # sampled x_g = 1, v_g = j w at t_k and z times that at t_k+1
+    ground_in = np.stack([np.ones_like(z), 1j * w, z, 1j * w * z], axis=1) @ H.T
+    yg = np.einsum("kj,kj->k", res[:, 3, :], ground_in) - 1.0  # stroke = x_m - x_g per x_g
+    yi = res[:, 3, :] @ g_hold  # stroke per ampere held
+    return PlantResponse(f, rate_hz, yg, yi)
+
+
+def sensor_chain(prm: PlantParams, sensor: SensorParams, rate_hz: float,
+                 freq_hz: FloatArray) -> FloatArray:
+    """Command u_c [V] per unit ground displacement: accelerometer and command generator."""
+    dt = 1.0 / rate_hz
+    w = 2.0 * math.pi * np.asarray(freq_hz, dtype=float)
+    zinv = np.exp(-1j * w * dt)
     accel = Accelerometer(sensor, dt)
     cmd = CommandGenerator(sensor, prm.transducer_v_per_m, dt)
     ab, aa = accel.filter.polys()
     cb, ca = cmd.filter.polys()
-    uc = (sensor.accel_sensitivity * eval_poly(ab, zinv) / eval_poly(aa, zinv)
-          * cmd.gain * eval_poly(cb, zinv) / eval_poly(ca, zinv) * (-(w ** 2)))
+    out: FloatArray = (sensor.accel_sensitivity * eval_poly(ab, zinv) / eval_poly(aa, zinv)
+                       * cmd.gain * eval_poly(cb, zinv) / eval_poly(ca, zinv) * (-(w ** 2)))
+    return out
+
+
+def loop_from_plant(prm: PlantParams, pr: PlantResponse, ctrl: ControllerParams,
+                    uc: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(transmissibility, loop gain L) of ``ctrl`` on a precomputed plant response; ``uc`` is
+    :func:`sensor_chain` on the same grid."""
+    dt = 1.0 / pr.rate_hz
+    zinv = np.exp(-2j * math.pi * pr.freq_hz * dt)
     (eb, ea), (fb, fa) = controller_tf(ctrl, dt)
     ce = eval_poly(eb, zinv) / eval_poly(ea, zinv)
     cff = eval_poly(fb, zinv) / eval_poly(fa, zinv)
     drv = prm.valve_driver_a_per_v * zinv  # one sample of computation delay
+    yi, yg = pr.stroke_per_current_m_per_a, pr.stroke_per_ground
     loop = yi * drv * ce * prm.transducer_v_per_m
     y = (yg + yi * drv * (ce + cff) * uc) / (1.0 + loop)
-    return LoopResponse(f, y + 1.0, passive, loop)
+    return y + 1.0, loop
+
+
+def loop_response(prm: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams,
+                  rate_hz: float, freq_hz: FloatArray) -> LoopResponse:
+    f = np.asarray(freq_hz, dtype=float)
+    pr = plant_response(prm, rate_hz, f)
+    passive = pr.stroke_per_ground + 1.0
+    if ctrl is None:
+        return LoopResponse(f, passive, passive, np.zeros_like(passive))
+    t, loop = loop_from_plant(prm, pr, ctrl, sensor_chain(prm, sensor, rate_hz, f))
+    return LoopResponse(f, t, passive, loop)
 
 
 def closed_loop_poles(prm: PlantParams, ctrl: ControllerParams, rate_hz: float) -> np.ndarray:
@@ -120,11 +154,16 @@ class Margins:
     phase_margin_deg: float
     crossover_hz: float
     phase_crossover_hz: float
+    min_return_difference: float = math.inf  # min |1 + L| over the grid (1/peak |S|)
+    min_return_difference_hz: float = math.nan
 
 
 def margins(loop: FloatArray, freq_hz: FloatArray) -> Margins:
     """Gain margin at the first -180 deg crossing above the gain crossover's region, phase margin
-    at the last |L| = 1 crossing (the worst of all crossings is taken for both)."""
+    at the last |L| = 1 crossing (the worst of all crossings is taken for both), and the smallest
+    return difference min |1 + L| (the distance of the Nyquist curve from -1: the robust figure,
+    since GM and PM jump when |L| is close to 1 at a lightly damped mode; min |1 + L| >= 0.5
+    guarantees GM >= 6 dB and PM >= 29 deg)."""
     mag = np.abs(loop)
     ph = np.unwrap(np.angle(loop))
     gm, pcf = math.inf, math.nan
@@ -144,7 +183,9 @@ def margins(loop: FloatArray, freq_hz: FloatArray) -> Margins:
             p_m = p_m - 360.0 if p_m > 180.0 else p_m
             if p_m < pm:
                 pm, gcf = p_m, freq_hz[k] + a * (freq_hz[k + 1] - freq_hz[k])
-    return Margins(gm, pm, gcf, pcf)
+    rd = np.abs(1.0 + np.asarray(loop))
+    k_min = int(np.argmin(rd))
+    return Margins(gm, pm, gcf, pcf, float(rd[k_min]), float(freq_hz[k_min]))
 
 
 @dataclass(frozen=True)
@@ -162,6 +203,8 @@ class TransmissibilityReport:
     phase_margin_deg: float
     crossover_hz: float
     rate_hz: float
+    min_return_difference: float = math.inf
+    min_return_difference_hz: float = math.nan
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -199,14 +242,23 @@ def report(prm: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams
         poles_z = closed_loop_poles(prm, ctrl, rate_hz)
         mg = margins(resp.loop_gain, f)
     stable = bool(np.all(np.abs(poles_z) < 1.0 - 1e-12))
+    if not stable:
+        # an unstable loop has no steady state: no isolation figure and no isolation band
+        iso = {k: math.nan for k in iso}
+        band, band_lo = math.nan, math.nan
+        peak, peak_hz = math.nan, math.nan
+    else:
+        peak, peak_hz = float(mag[k]), float(f[k])
     poles_s = (np.log(np.maximum(np.abs(poles_z), 1e-300)) + 1j * np.angle(poles_z)) * rate_hz
     order = np.argsort(np.abs(poles_s))
     pole_list = [{"re_rad_s": float(poles_s[i].real), "im_rad_s": float(poles_s[i].imag),
                   "abs_z": float(abs(poles_z[i]))} for i in order if poles_s[i].imag >= 0]
     return TransmissibilityReport(
-        mode_hz=passive_mode_hz(prm), peak=float(mag[k]), peak_hz=float(f[k]),
+        mode_hz=passive_mode_hz(prm), peak=peak, peak_hz=peak_hz,
         passive_peak=float(np.max(np.abs(resp.passive))), band_hz=band, band_low_hz=band_lo,
         iso_pct_at=iso, closed_loop_poles=pole_list, stable=stable,
         gain_margin_db=mg.gain_margin_db, phase_margin_deg=mg.phase_margin_deg,
         crossover_hz=mg.crossover_hz, rate_hz=rate_hz,
+        min_return_difference=mg.min_return_difference,
+        min_return_difference_hz=mg.min_return_difference_hz,
     )

@@ -32,8 +32,10 @@ def test_simulate_case2_tuned(capsys: pytest.CaptureFixture[str]) -> None:
 def test_simulate_paper_gains_are_not_a_stable_loop(capsys: pytest.CaptureFixture[str]) -> None:
     res = run_json(capsys, "simulate", "case2", "--controller", "paper", "--plant", "linear",
                    "--duration", "1.0")
-    assert res["linear_loop_stable"] is False
-    assert res["isolation_pct"] < 0.0  # the limit cycle moves the machine more than the ground
+    assert res["linear_loop_stable"] is False and res["stable"] is False
+    assert res["self_sustained_oscillation"] is True
+    assert res["isolation_pct"] is None  # no isolation figure for an unstable loop
+    assert res["rms_controlled_m"] > res["rms_uncontrolled_m"]  # the limit cycle moves more
 
 
 def test_transmissibility_reports(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
