@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         model = load_model(args)
-        case = load_case(args.case, args.duration, model.rate_hz)
+        case = load_case(args.case, args.duration)
         s = model.settings
         # the run, then the ground faded to rest: a stable loop decays, a limit cycle does not
         faded = FadedOut((), source=case.motion, stop_s=case.duration_s)
