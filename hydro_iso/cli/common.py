@@ -201,7 +201,8 @@ def check_run_arguments(args: argparse.Namespace) -> None:
         check_rate(rate, settings.plant, "--rate")
     if args.duration is not None:
         number(args.duration, "--duration", "", lo=0.0, lo_open=True, unit="s")
-    check_rt_priority(args.rt_priority)
+    if args.rt_priority is not None:  # None: each node's own priority, by role
+        check_rt_priority(args.rt_priority)
     if args.record is not None:
         check_new_dir(args.record, "--record")
     if args.work_dir is not None:

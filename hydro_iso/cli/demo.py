@@ -15,6 +15,8 @@ import argparse
 import shutil
 from pathlib import Path
 
+from hydro_iso.core.params import DEFAULT_PLANT_MODEL, PLANT_MODELS
+
 HELP = "run case 2 in realtime with a bag, then analyse and plot it (the README main job)"
 
 
@@ -27,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=["realtime", "lockstep"], default="realtime")
     parser.add_argument("--controller", default="tuned",
                         help="none | paper | tuned | tuned_2khz | YAML file (default: tuned)")
-    parser.add_argument("--plant", choices=["linear", "nonlinear"], default="nonlinear")
+    parser.add_argument("--plant", choices=list(PLANT_MODELS), default=DEFAULT_PLANT_MODEL)
 
 
 def _clear_previous(path: Path) -> str | None:

@@ -41,7 +41,14 @@ from hydro_iso.config import (
 )
 from hydro_iso.core.ground import GroundMotion
 from hydro_iso.core.loop import Summary, simulate, summarize
-from hydro_iso.core.params import ControllerParams, ParameterError, check_rate, specs
+from hydro_iso.core.params import (
+    DEFAULT_PLANT_MODEL,
+    PLANT_MODELS,
+    ControllerParams,
+    ParameterError,
+    check_rate,
+    specs,
+)
 
 HELP = "run the closed loop as three ROS 2 node processes (realtime or lockstep) and summarise"
 
@@ -58,13 +65,14 @@ class RunOptions:
     duration_s: float | None = None
     rate_hz: float | None = None
     controller: str = "tuned"
-    plant: Literal["linear", "nonlinear"] = "nonlinear"
+    plant: Literal["linear", "nonlinear"] = DEFAULT_PLANT_MODEL  # type: ignore[assignment]
     record: Path | None = None
     work_dir: Path | None = None  # logs and parameter file; a temporary folder if None
     ground_bag: Path | None = None  # replay the ground recorded in this bag instead of the case
     env: dict[str, str] = field(default_factory=dict)  # extra environment for the nodes
     timeout_s: float | None = None  # wall-time limit for the plant; derived if None
-    rt_priority: int = 10  # SCHED_FIFO priority of the node processes (0: normal scheduling)
+    rt_priority: int | None = None  # SCHED_FIFO priority of every node (None: by role, as
+    # the nodes choose it under ros2 run; 0: normal scheduling)
     ros_args: tuple[str, ...] = ()  # appended to every node's --ros-args (e.g. remappings)
 
 
@@ -98,9 +106,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, metavar="HZ", help="sample rate (default 1000)")
     parser.add_argument("--controller", default="tuned",
                         help="none | paper | tuned | tuned_2khz | YAML file (default: tuned)")
-    parser.add_argument("--plant", choices=["linear", "nonlinear"], default="nonlinear",
-                        help="plant model (default nonlinear: the 210 bar supply limits the "
-                             "pressures; the linear plant has no such limit)")
+    parser.add_argument("--plant", choices=list(PLANT_MODELS), default=DEFAULT_PLANT_MODEL,
+                        help=f"plant model (default {DEFAULT_PLANT_MODEL}: the 210 bar supply "
+                             "limits the pressures; the linear plant has no such limit)")
     parser.add_argument("--record", type=Path, metavar="DIR",
                         help="also record every topic into this rosbag2 MCAP bag")
     parser.add_argument("--ground-bag", type=Path, metavar="BAG",
@@ -109,9 +117,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--work-dir", type=Path, metavar="DIR",
                         help="keep node logs and parameters here (default: a temporary folder, "
                              "removed after a successful run)")
-    parser.add_argument("--rt-priority", type=int, default=10, metavar="N",
-                        help="run the nodes SCHED_FIFO N if permitted (0: normal scheduling; "
-                             "default 10)")
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                        help="run every node SCHED_FIFO N if permitted (0: normal scheduling; "
+                             "default: each node's own, by role: plant 30, controller 28, "
+                             "ground emulator 26, recorder normal)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -122,7 +131,9 @@ def _case_arg(name: str) -> str:
 
 def _node_parameters(opts: RunOptions, rate_hz: float, duration_s: float, steady_s: float,
                      work: Path) -> dict[str, Any]:
-    """The generated ``ros__parameters`` overlay for the three nodes."""
+    """The generated ``ros__parameters`` overlay for the three nodes: the run's choices
+    (case, controller, plant model, rate, duration, mode, logs), each also a ``-p`` of the
+    README's ``ros2 run`` lines; start-up and scheduling are the nodes' own defaults."""
     lockstep = opts.mode == "lockstep"
     ctrl = load_controller(opts.controller, rate_hz)
     ctrl_values: dict[str, Any] = {}
@@ -130,7 +141,16 @@ def _node_parameters(opts: RunOptions, rate_hz: float, duration_s: float, steady
         ctrl_values = {k: float(getattr(ctrl, k)) for k in specs(ctrl)}
     else:
         ctrl_values = {"control_rate_hz": float(rate_hz)}
-    common = {"mode": opts.mode, "use_sim_time": lockstep, "accel_rate_hz": float(rate_hz)}
+    common: dict[str, Any] = {"mode": opts.mode, "use_sim_time": lockstep,
+                              "accel_rate_hz": float(rate_hz)}
+    if opts.rt_priority is not None:
+        common["rt_priority"] = int(opts.rt_priority)
+    plant_extra: dict[str, Any] = {}
+    if opts.record is not None:
+        # the recorder must have the first sample: one more reader of /joint_states, and a
+        # margin for it to subscribe to the other topics (it polls the graph every 0.5 s)
+        own = 1 if lockstep else 2
+        plant_extra = {"min_subscribers": own + 1, "start_delay_s": 1.5}
     ground_bag = str(opts.ground_bag.resolve()) if opts.ground_bag is not None else ""
     return {
         "ground_emulator": {"ros__parameters": {
@@ -143,11 +163,8 @@ def _node_parameters(opts: RunOptions, rate_hz: float, duration_s: float, steady
             "mode": opts.mode, "rate_hz": float(rate_hz), "duration_s": float(duration_s),
             "steady_start_s": float(steady_s), "plant": opts.plant, "stop_at_duration": True,
             "log_file": str(work / "plant.npz"),
-            # readers of /joint_states: controller + realtime ground emulator (+ recorder);
-            # then a margin for the other endpoints to match (recorder discovery: 0.5 s period)
-            "min_subscribers": ((1 if opts.mode == "lockstep" else 2)
-                                + (1 if opts.record is not None else 0)),
-            "start_delay_s": 1.5 if opts.record is not None else 0.3}},
+            **({"rt_priority": int(opts.rt_priority)} if opts.rt_priority is not None else {}),
+            **plant_extra}},
     }
 
 
@@ -217,7 +234,6 @@ def _run_processes(opts: RunOptions, work: Path, settings: Settings, case: Case,
     # imported here: `hydro-iso --help` and the offline subcommands stay free of rclpy
     from hydro_iso.nodes import processes
     from hydro_iso.nodes.runlog import load_log, sim_result
-    from hydro_iso.nodes.spin import REALTIME_TRANSPORTS, RT_PRIORITY_ENV, TRANSPORTS_ENV
 
     work.mkdir(parents=True, exist_ok=True)
     for stale in ("plant.npz", "controller.npz"):
@@ -228,11 +244,8 @@ def _run_processes(opts: RunOptions, work: Path, settings: Settings, case: Case,
         sort_keys=False))
     defaults = config_dir() / "hydro_iso.yaml"
     env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    if opts.mode == "realtime":
-        env.setdefault(TRANSPORTS_ENV, REALTIME_TRANSPORTS)
-    env[RT_PRIORITY_ENV] = str(opts.rt_priority)
-    env.update(opts.env)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # discovery on this host
+    env.update(opts.env)  # (transports and scheduling: the node processes choose them)
     ros_args = ["--ros-args", "--params-file", str(defaults), "--params-file", str(overlay),
                 *opts.ros_args]
     started: list[processes.NodeProcess] = []

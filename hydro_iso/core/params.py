@@ -256,6 +256,13 @@ class SensorParams(Validated):
     seed: float = p(1.0, "1", "noise seed", 0.0, 2**31)
 
 
+PLANT_MODELS = ("linear", "nonlinear")
+DEFAULT_PLANT_MODEL = "nonlinear"
+"""The plant model of the plant node and of every command (``simulate``, ``run``, ``demo``)
+unless chosen: nonlinear (the 210 bar supply limits the chamber pressures; the linear model,
+the paper's Eq. (1)-(5) linearised, has no such limit)."""
+
+
 @dataclass(frozen=True)
 class LoopParams(Validated):
     """Rates and lengths of a closed-loop run."""

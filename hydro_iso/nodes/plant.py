@@ -62,7 +62,13 @@ from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
 from hydro_iso.core.loop import make_plant
-from hydro_iso.core.params import LoopParams, PlantParams, check_rate
+from hydro_iso.core.params import (
+    DEFAULT_PLANT_MODEL,
+    PLANT_MODELS,
+    LoopParams,
+    PlantParams,
+    check_rate,
+)
 from hydro_iso.core.plant import GROUND_AT_REST, GroundSample, PlantOutput
 from hydro_iso.nodes import convert, qos, wire
 from hydro_iso.nodes.guard import InputGuard
@@ -91,7 +97,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self.loop_params = self.declare_schema(LoopParams, read_only=True)
         name = self.get_name()
         self.kind = check_choice(name, "plant", self.declare_value(
-            "plant", "linear", "plant model: linear | nonlinear"), ("linear", "nonlinear"))
+            "plant", DEFAULT_PLANT_MODEL, "plant model: nonlinear (default: the supply "
+            "pressure limits the chambers) | linear"), PLANT_MODELS)
         self.mode = check_mode(name, self.declare_value(
             "mode", "realtime", "realtime (deadline thread) | lockstep (publishes /clock)"))
         self.ground_input = check_choice(name, "ground_input", self.declare_value(
@@ -113,13 +120,14 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self.start_timeout_s = self.declare_number(
             "start_timeout_s", 3.0, "realtime: start without a /valve/commands publisher "
             "after this long", "s", 0.0, 1e6)
-        self.min_subscribers = round(self.declare_number(
-            "min_subscribers", 1, "matched /joint_states subscriptions to wait for before the "
-            "first sample (the controller, the realtime ground emulator, a recorder)", "1",
-            0.0, 1000.0, integer=True))
+        min_subscribers = round(self.declare_number(
+            "min_subscribers", -1, "matched /joint_states subscriptions to wait for before the "
+            "first sample; -1: the loop's own readers (the controller, and in realtime with "
+            "ground_input sim the ground emulator); add one for a recorder that must have "
+            "the first sample", "1", -1.0, 1000.0, integer=True))
         self.start_delay_s = self.declare_number(
-            "start_delay_s", 0.0, "wait this long once the peers are there (e.g. for a "
-            "recorder to subscribe)", "s", 0.0, 1e6)
+            "start_delay_s", 0.3, "wait this long once the peers are there (their other "
+            "endpoints match meanwhile)", "s", 0.0, 1e6)
         self.spin_ns = round(1e3 * self.declare_number(
             "spin_wait_us", 50.0, "busy-wait before each deadline", "us", 0.0, 1e5))
         self.max_stamp_skew_s = self.declare_number(
@@ -170,6 +178,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self._diag_last = 0.0
         self.create_timer(0.01, self._supervise, clock=steady_clock())
         self.get_logger().info(f"{self.mode}: {self.kind} plant at {self.rate_hz:g} Hz")
+        own_readers = 1 + (self.mode == "realtime" and self.ground_input == "sim")
+        self.min_subscribers = own_readers if min_subscribers < 0 else min_subscribers
         if autostart:
             self.trigger_configure()
             self.trigger_activate()

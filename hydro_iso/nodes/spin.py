@@ -1,10 +1,29 @@
 # mypy: disable-error-code="no-untyped-call"
-"""The one ``main()`` of every loop node: init, build, spin an EventsExecutor, shut down.
+"""The one ``main()`` of every loop node: set the process up, init, build, spin, shut down.
+
+Process set-up, done by the node process itself so that a plain ``ros2 run`` gives the same
+loop as ``hydro-iso run`` (which sets none of it):
+
+* **Scheduling** by role: the process runs ``SCHED_FIFO`` at :data:`ROLE_RT_PRIORITY` (plant,
+  the loop's clock, highest; then controller, then ground emulator) from before
+  ``rclpy.init``, so the middleware's threads, the executor and the deadline thread all have it;
+  the recorder and the player stay at normal scheduling, so they never take a core the loop
+  needs.  The ``rt_priority`` parameter (read-only, 0-99, 0 = normal scheduling) overrides the
+  role's priority (every thread of the process is then moved); ``HYDRO_ISO_RT_PRIORITY=N`` in
+  the environment sets the default of every node at once.  Without the permission (no root,
+  no ``CAP_SYS_NICE``, ``ulimit -r`` 0) the node logs one warning and runs normally.
+* **Transport**: unless ``FASTDDS_BUILTIN_TRANSPORTS`` is set, a realtime node uses Fast DDS's
+  UDPv4 transport only (see :data:`REALTIME_TRANSPORTS`); a lockstep node (``mode: lockstep``
+  by ``-p`` or a ``--params-file``, read from the command line before ``rclpy.init``, when the
+  transport is chosen) keeps the default shared memory.
 
 Every executor call has a timeout (an EventsExecutor call without one busy-loops and ignores
-signals).  SIGINT and SIGTERM end the spin (rclpy's signal handlers shut the context down,
-which raises ExternalShutdownException); the node is then closed (its loop thread joined, its
-log written) before rclpy shuts down, and the node's loop timing summary is logged.
+signals).  SIGINT and SIGTERM are handled here, not by rclpy: the handler only sets a flag, the
+spin loop ends at its next timeout (<= 0.1 s), the node is closed (its loop thread joined, its
+log written) and its timing summary logged while the context is still valid, and only then is
+rclpy shut down.  (With rclpy's handlers the context was shut down under running callbacks:
+``[FATAL] ... Exception in 'subscriptions' callback`` with a traceback, and "Failed to publish
+log message to rosout: publisher's context is invalid" for every line logged at exit.)
 
 Garbage collection (``HYDRO_ISO_GC``): ``freeze`` (default) moves the start-up heap to the
 permanent generation once the node is built (and :class:`~hydro_iso.nodes.timing.DeadlineLoop`
@@ -16,18 +35,26 @@ executor; ``default`` leaves Python's collector alone (for comparisons).
 from __future__ import annotations
 
 import gc
+import inspect
 import os
+import signal
 import sys
-from collections.abc import Callable, Sequence
-from typing import Protocol
+import threading
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+from typing import Any, Protocol
 
 import rclpy
+import yaml
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok, try_shutdown
 
-from hydro_iso.config import ConfigError
+from hydro_iso.config import ConfigError, read_yaml, ros_parameters
 from hydro_iso.nodes.params import NodeParameterError
 from hydro_iso.nodes.timing import PeriodStats, freeze_heap, steady_clock
 
@@ -40,6 +67,12 @@ SPIN_TIMEOUT_S = 0.1
 TRANSPORTS_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
 REALTIME_TRANSPORTS = "UDPv4"
 RT_PRIORITY_ENV = "HYDRO_ISO_RT_PRIORITY"
+#: SCHED_FIFO priority of each loop node's process by role.  The plant is the loop's clock (as
+#: hardware would be) and above the others; the controller is on the critical path (it must
+#: answer sample k before sample k+1); the ground emulator publishes its samples 0.5 ms ahead.
+#: Roles not listed (recorder, player) run with normal scheduling: below every loop thread.
+ROLE_RT_PRIORITY: Mapping[str, int] = {"plant": 30, "controller": 28, "ground_emulator": 26}
+RT_PRIORITY_PARAM = "rt_priority"
 EXECUTOR_ENV = "HYDRO_ISO_EXECUTOR"  # events (default) | single, for comparisons
 GC_ENV = "HYDRO_ISO_GC"  # freeze (default) | manual | default
 GC_PERIOD_S = 0.1
@@ -90,6 +123,149 @@ def set_realtime_priority(priority: int) -> str | None:
     return None
 
 
+def set_process_priority(priority: int) -> str | None:
+    """Every thread of this process SCHED_FIFO ``priority`` (0: normal scheduling).
+
+    Returns None on success, else the reason (the threads already moved keep the new policy).
+    """
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    policy = os.SCHED_FIFO if priority > 0 else os.SCHED_OTHER
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, policy, os.sched_param(max(priority, 0)))
+        except ProcessLookupError:  # the thread ended meanwhile
+            continue
+        except (OSError, AttributeError) as err:
+            return f"SCHED_FIFO {priority} not possible: {err}"
+    return None
+
+
+def default_rt_priority(role: str, env: Mapping[str, str] | None = None) -> int:
+    """The SCHED_FIFO priority a ``role`` process starts with: ``HYDRO_ISO_RT_PRIORITY`` if the
+    environment sets it, else :data:`ROLE_RT_PRIORITY` (0 for other roles).
+
+    Raises:
+        ValueError: the environment's value is not an integer in 0-99.
+    """
+    env = os.environ if env is None else env
+    text = env.get(RT_PRIORITY_ENV, "").strip()
+    if not text:
+        return ROLE_RT_PRIORITY.get(role, 0)
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 99:
+        raise ValueError(f"{RT_PRIORITY_ENV}={text!r}: expected an integer in 0-99 "
+                         "(0: normal scheduling)")
+    return value
+
+
+def _ros_arg_sections(argv: Sequence[str]) -> list[str]:
+    """The words inside ``--ros-args`` ... [``--``] sections of ``argv``."""
+    out: list[str] = []
+    inside = False
+    for word in argv:
+        if word == "--ros-args":
+            inside = True
+        elif word == "--" and inside:
+            inside = False
+        elif inside:
+            out.append(word)
+    return out
+
+
+def requested_parameter(argv: Sequence[str], node_name: str, name: str) -> Any:
+    """The value the command line gives parameter ``name`` of node ``node_name`` (``-p``
+    overrides, which win, then ``--params-file`` files in order, ``/**`` and the node's own
+    section), or None.  For choices that must be made before ``rclpy.init`` (the transport);
+    the node declares and validates the parameter itself later."""
+    words = _ros_arg_sections(argv)
+    node = node_name
+    for i, word in enumerate(words[:-1]):  # -r [node:]__node:=NAME renames the node
+        if word in ("-r", "--remap"):
+            key, sep, value = words[i + 1].partition(":=")
+            if sep and key.rpartition(":")[2] in ("__node", "__name"):
+                node = value
+    from_files: Any = None
+    from_p: Any = None
+    for i, word in enumerate(words[:-1]):
+        arg = words[i + 1]
+        if word == "--params-file":
+            try:
+                values = ros_parameters(read_yaml(Path(arg)), node)
+            except ConfigError:
+                continue  # rclpy reports the bad file itself
+            if name in values:
+                from_files = values[name]
+        elif word in ("-p", "--param"):
+            key, sep, text = arg.partition(":=")
+            target, _, pname = key.rpartition(":")
+            if sep and pname == name and target in ("", node):
+                try:
+                    from_p = yaml.safe_load(text)
+                except yaml.YAMLError:
+                    from_p = text
+    return from_p if from_p is not None else from_files
+
+
+@dataclass(frozen=True)
+class ProcessSetup:
+    """What :func:`prepare_process` did: the priority applied (0: normal), why not if it could
+    not, and the Fast DDS transports chosen (None: the environment's or Fast DDS's default)."""
+
+    role: str
+    priority: int
+    problem: str | None
+    transports: str | None
+
+    def describe(self) -> str:
+        sched = (f"SCHED_FIFO {self.priority}" if self.priority > 0 and self.problem is None
+                 else "normal scheduling")
+        transports = self.transports or os.environ.get(TRANSPORTS_ENV) or "Fast DDS default"
+        return f"process: {sched} ({self.role}), transports {transports}"
+
+
+def prepare_process(role: str, argv: Sequence[str]) -> ProcessSetup:
+    """Before ``rclpy.init``: this process's SCHED_FIFO priority by role and its Fast DDS
+    transports (see the module docstring).
+
+    Raises:
+        ValueError: ``HYDRO_ISO_RT_PRIORITY`` is not an integer in 0-99.
+    """
+    priority = default_rt_priority(role)
+    problem = set_realtime_priority(priority) if priority > 0 else None
+    transports = None
+    if (not os.environ.get(TRANSPORTS_ENV)
+            and requested_parameter(argv, role, "mode") != "lockstep"):
+        os.environ[TRANSPORTS_ENV] = transports = REALTIME_TRANSPORTS
+    return ProcessSetup(role, priority, problem, transports)
+
+
+class StopRequest:
+    """SIGINT/SIGTERM handlers that only record the request (no exception in a callback, no
+    context shut down under running callbacks); :meth:`install` returns self."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signum: int | None = None
+
+    def install(self) -> StopRequest:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.signum = signum
+        self.event.set()
+
+    def is_set(self) -> bool:
+        return self.event.is_set()
+
+
 def make_executor(kind: str = "events", context: rclpy.context.Context | None = None
                   ) -> rclpy.executors.Executor:
     """``events`` (rclpy's EventsExecutor, the default: about half the latency and a third of
@@ -130,27 +306,66 @@ def timing_report(node: Node) -> list[str]:
     return lines
 
 
-def run_node(make: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Init rclpy with ``args`` (argv incl. ``--ros-args``), build the node, spin, shut down.
+def role_of(make: Callable[..., Any]) -> str:
+    """A node class's role: the default of its ``node_name`` argument (``plant``, ...)."""
+    try:
+        param = inspect.signature(make).parameters.get("node_name")
+    except (TypeError, ValueError):
+        param = None
+    default = param.default if param is not None else None
+    return default if isinstance(default, str) else "node"
 
-    With ``HYDRO_ISO_RT_PRIORITY=N`` (N > 0) in the environment the process runs SCHED_FIFO N
-    from before ``rclpy.init``, so the middleware's receive threads, the executor and the
-    deadline thread all inherit it (falls back to normal scheduling with a warning).
 
-    Returns 0, or 2 if the node's parameters are invalid (the message goes to stderr).
+def declare_rt_priority(node: Node, setup: ProcessSetup) -> None:
+    """Declare the read-only ``rt_priority`` parameter (default: what the process started
+    with), move every thread of the process to it if it differs, and log the set-up.
+
+    Raises:
+        NodeParameterError: the value is not an integer in 0-99.
     """
-    priority = int(os.environ.get(RT_PRIORITY_ENV, "0") or 0)
-    problem = set_realtime_priority(priority) if priority > 0 else None
-    if problem is not None:
-        print(f"warning: {problem}; running with normal scheduling", file=sys.stderr)
+    declare = getattr(node, "declare_number", None)
+    description = ("SCHED_FIFO priority of this process's threads (0: normal scheduling); "
+                   f"default by role: {dict(ROLE_RT_PRIORITY)}, or {RT_PRIORITY_ENV}")
+    if callable(declare):
+        value = round(declare(RT_PRIORITY_PARAM, float(setup.priority), description, "1",
+                              0.0, 99.0, integer=True))
+    else:
+        value = int(node.declare_parameter(RT_PRIORITY_PARAM, setup.priority).value)
+    problem = setup.problem
+    if value != setup.priority:
+        problem = set_process_priority(value)
+        setup = ProcessSetup(setup.role, value, problem, setup.transports)
+    if problem is not None and value > 0:
+        node.get_logger().warning(f"{problem}; running with normal scheduling")
+    node.get_logger().info(setup.describe())
+
+
+def run_node(make: Callable[[], Node], args: Sequence[str] | None = None,
+             role: str | None = None) -> int:
+    """Set the process up (:func:`prepare_process`), init rclpy with ``args`` (argv incl.
+    ``--ros-args``), build the node, spin until SIGINT/SIGTERM or the node is finished, close
+    it, log its timing summary, shut down.
+
+    Returns 0 (also when stopped by a signal), or 2 if the node's parameters are invalid (the
+    message goes to stderr).
+    """
+    stop = StopRequest().install()
+    argv = list(args) if args is not None else list(sys.argv)
+    role = role or role_of(make)
+    try:
+        setup = prepare_process(role, argv)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     gc_policy = os.environ.get(GC_ENV, "freeze") or "freeze"
     if gc_policy not in GC_POLICIES:
         print(f"error: {GC_ENV}={gc_policy!r}: expected one of {', '.join(GC_POLICIES)}",
               file=sys.stderr)
         return 2
-    rclpy.init(args=list(args) if args is not None else sys.argv)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = make()
+        declare_rt_priority(node, setup)
     except (NodeParameterError, ConfigError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         try_shutdown()
@@ -160,14 +375,15 @@ def run_node(make: Callable[[], Node], args: Sequence[str] | None = None) -> int
     apply_gc_policy(node, gc_policy)
     loop: LoopNode | None = node if hasattr(node, "finished") else None  # type: ignore[assignment]
     try:
-        spin_until(executor, lambda: loop is not None and loop.finished)
+        spin_until(executor, lambda: stop.is_set() or (loop is not None and loop.finished))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if loop is not None:
             loop.close()
-        for line in timing_report(node):
-            node.get_logger().info(line)
+        if ok():
+            for line in timing_report(node):
+                node.get_logger().info(line)
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         try_shutdown()
