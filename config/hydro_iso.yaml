@@ -39,12 +39,16 @@ controller:
     feedforward_lead_s: 0.00036
     output_limit_v: 10.0
     control_rate_hz: 1000.0
+    pinned_limit_s: 0.05
     accel_sensitivity: 1.0
     accel_noise_m_s2: 0.0
     accel_bandwidth_hz: 0.0
     accel_rate_hz: 1000.0
     highpass_hz: 0.1
     highpass_damping: 0.7071
+    restart_highpass_hz: 20.0
+    restart_relax_s: 4.0
+    gap_fill_samples: 1.0
     seed: 1.0
 ground_emulator:
   ros__parameters:
@@ -54,4 +58,7 @@ ground_emulator:
     accel_rate_hz: 1000.0
     highpass_hz: 0.1
     highpass_damping: 0.7071
+    restart_highpass_hz: 20.0
+    restart_relax_s: 4.0
+    gap_fill_samples: 1.0
     seed: 1.0

@@ -23,23 +23,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated time [s] (default: the case's)")
     parser.add_argument("--plot", type=Path, default=None, metavar="PNG",
                         help="also write the Figs. 6-7 style time-response figure")
+    parser.add_argument("--fault", action="append", default=[], metavar="KIND@T[:ARG]",
+                        help="inject a fault at motion time T [s] (repeatable): "
+                        "drop-ground@T:N, late-ground@T:N, dup-ground@T:N, freeze-ground@T:N "
+                        "(N ground samples), stall-controller@T:S, stall-ground@T:S, "
+                        "restart-controller@T:S, restart-plant@T:S (S seconds), "
+                        "start-controller@T; modelled on what the nodes do "
+                        "(hydro_iso.core.injection)")
     add_model_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     from hydro_iso.config import load_case
+    from hydro_iso.core.injection import FaultSpecError, parse_fault
     from hydro_iso.core.loop import simulate, summarize
     from hydro_iso.core.lti import closed_loop_poles
     from hydro_iso.core.stability import FadedOut, free_decay, tail_s, truncate
 
     try:
+        faults = [parse_fault(f) for f in args.fault]
+    except FaultSpecError as err:
+        return fail("simulate", err)
+
+    try:
         model = load_model(args)
-        case = load_case(args.case, args.duration)
+        case = load_case(args.case, args.duration, model.rate_hz)
         s = model.settings
         # the run, then the ground faded to rest: a stable loop decays, a limit cycle does not
         faded = FadedOut((), source=case.motion, stop_s=case.duration_s)
         full = simulate(faded, case.duration_s + tail_s(), model.rate_hz, s.plant, model.ctrl,
-                        s.sensor, args.plant, int(s.loop.substeps))
+                        s.sensor, args.plant, int(s.loop.substeps), faults=faults)
         run_ = truncate(full, round(case.duration_s * model.rate_hz))
         passive = simulate(case.motion, case.duration_s, model.rate_hz, s.plant, None, s.sensor,
                            args.plant, int(s.loop.substeps))
@@ -54,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         "case": case.name, "plant": args.plant, "controller": args.controller,
         "rate_hz": model.rate_hz, "duration_s": case.duration_s,
         "valve_driver_a_per_v": s.plant.valve_driver_a_per_v,
+        "faults": [str(f) for f in faults],
         **summary.to_json(),
         # no isolation figure for an unstable loop (it has no steady state to isolate with)
         "isolation_pct": summary.isolation_pct if stable else None,

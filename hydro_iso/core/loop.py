@@ -18,8 +18,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hydro_iso.core.control import PID, Accelerometer, CommandGenerator
+from hydro_iso.core.command import QUEUE_DEPTH, SupervisedController, Supervision, sample_stamp_ns
+from hydro_iso.core.control import PID, Accelerometer
 from hydro_iso.core.ground import GroundMotion
+from hydro_iso.core.injection import Fault, FaultPlan
 from hydro_iso.core.params import (
     ControllerParams,
     PlantParams,
@@ -42,7 +44,8 @@ def make_plant(kind: PlantKind, params: PlantParams, dt_s: float, substeps: int 
 
 
 class ControllerStep:
-    """What the controller node does per feedback sample: command generator -> PID -> current.
+    """The controller of the fault-free loop, one ground and one feedback sample per step
+    (sample k stamped k / rate): a :class:`SupervisedController` fed in lockstep order.
 
     The accelerometer model runs where the sensor is (the ground emulator); this step takes the
     measured acceleration.
@@ -50,36 +53,34 @@ class ControllerStep:
 
     def __init__(self, plant: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams,
                  dt_s: float) -> None:
-        """``dt_s`` is the control period; the command generator runs at the sensor's own
-        ``accel_rate_hz``, once per ground sample (:meth:`update_ground`)."""
-        self.plant = plant
-        self.cmdgen = CommandGenerator(sensor, plant.transducer_v_per_m,
-                                       1.0 / sensor.accel_rate_hz)
-        self.pid = PID(ctrl, dt_s) if ctrl is not None else None
-        self.command_v = 0.0
-        self.feedback_v = 0.0
-        self.output_v = 0.0
+        self.rate_hz = 1.0 / dt_s
+        self.core = SupervisedController(plant, ctrl, with_changes(sensor,
+                                                                   accel_rate_hz=self.rate_hz))
+        self.k = 0
+
+    @property
+    def pid(self) -> PID | None:
+        return self.core.pid
+
+    @property
+    def command_v(self) -> float:
+        return self.core.command_v
+
+    @property
+    def feedback_v(self) -> float:
+        return self.core.feedback_v
+
+    @property
+    def output_v(self) -> float:
+        return self.core.output_v
 
     def update(self, measured_accel_m_s2: float, stroke_m: float) -> float:
         """Returns the valve current [A] to apply from the next sample on."""
-        self.update_ground(measured_accel_m_s2)
-        return self.update_feedback(stroke_m)
-
-    def update_ground(self, measured_accel_m_s2: float) -> float:
-        """One ground-sensor sample [m/s^2] -> command u_c [V]; call once per sensor sample
-        (the command generator double-integrates, so a repeated or skipped sample drifts)."""
-        self.command_v = self.cmdgen.update(measured_accel_m_s2)
-        return self.command_v
-
-    def update_feedback(self, stroke_m: float) -> float:
-        """One feedback sample: PID on the newest command; returns the valve current [A] to
-        apply from the next sample on."""
-        self.feedback_v = self.plant.transducer_v_per_m * stroke_m
-        if self.pid is None:
-            self.output_v = 0.0
-        else:
-            self.output_v = self.pid.update(self.command_v, self.feedback_v)
-        return self.plant.valve_driver_a_per_v * self.output_v
+        stamp = sample_stamp_ns(self.k, self.rate_hz)
+        self.k += 1
+        self.core.ground(stamp, measured_accel_m_s2)
+        current = self.core.feedback(stamp, stroke_m, stamp)
+        return 0.0 if current is None else current
 
 
 @dataclass(frozen=True)
@@ -115,8 +116,15 @@ class SimResult:
 
 def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_params: PlantParams,
              ctrl: ControllerParams | None, sensor: SensorParams,
-             plant_kind: PlantKind = "linear", substeps: int = 2) -> SimResult:
-    """Run the closed loop offline (``ctrl=None``: passive mount, zero valve current)."""
+             plant_kind: PlantKind = "linear", substeps: int = 2,
+             faults: tuple[Fault, ...] | list[Fault] = (),
+             supervision: Supervision | None = None) -> SimResult:
+    """Run the closed loop offline (``ctrl=None``: passive mount, zero valve current).
+
+    Sample k is stamped k / rate; the controller is a :class:`SupervisedController` fed as the
+    lockstep nodes feed it (ground sample k, then feedback sample k).  ``faults``
+    (:mod:`hydro_iso.core.injection`) change which samples reach it, when, and which
+    processes run."""
     check_rate(rate_hz, plant_params)
     dt = 1.0 / rate_hz
     # offline, the ground is sampled at the loop rate
@@ -126,24 +134,76 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
     gx, gv, ga = ground.evaluate(t)
     plant = make_plant(plant_kind, plant_params, dt, substeps)
     accel = Accelerometer(sensor, dt)
-    step = ControllerStep(plant_params, ctrl, sensor, dt)
+    plan = FaultPlan(faults, rate_hz)
+
+    def new_controller() -> SupervisedController:
+        return SupervisedController(plant_params, ctrl, sensor, supervision)
+
+    ctl: SupervisedController | None = None if 0 in plan.absent else new_controller()
     state = plant.initial_state(GroundSample(float(gx[0]), float(gv[0]), float(ga[0])))
     rows: list[tuple[float, ...]] = []
     append = rows.append
-    held_a = 0.0
+    latest_a = 0.0  # the newest command the plant has received
     gxl, gvl, gal = gx.tolist(), gv.tolist(), ga.tolist()
+    measured: list[float] = []
+    g_in: dict[int, list[tuple[int, float]]] = {}  # delivery period -> ground samples
+    held_g: list[tuple[int, float]] = []  # queued while the controller is stopped
+    held_f: list[tuple[int, float]] = []
     g_next = GroundSample(gxl[0], gvl[0], gal[0])
     for k in range(n):
         g_now = g_next
         g_next = GroundSample(gxl[k + 1], gvl[k + 1], gal[k + 1])
+        stamp = sample_stamp_ns(k, rate_hz)
+        if k in plan.plant_starts:  # a new plant process: from rest on the moving ground
+            state = plant.initial_state(g_now)
+            latest_a = 0.0
+        plant_up = k not in plan.plant_down
+        applied_a = latest_a if plant_up else 0.0
         out = plant.output(state)
-        new_a = step.update(accel.update(g_now.a_m_s2), out.stroke_m)
-        append((step.command_v, step.feedback_v, step.output_v, held_a, out.stroke_m,
-                out.x_machine_m, out.v_machine_m_s, out.pressure_a_pa, out.pressure_b_pa,
-                out.force_n, out.at_end_stop,
-                step.pid.saturated if step.pid is not None else False))
-        state = plant.step(state, held_a, g_now, g_next)
-        held_a = new_a
+        measured.append(accel.update(g_now.a_m_s2))
+        value = measured[plan.frozen_source(k)]
+        for d in plan.ground_delivery(k):
+            g_in.setdefault(d, []).append((stamp, value))
+        ground_now = g_in.pop(k, [])
+        feedback_now = [(stamp, out.stroke_m)] if plant_up else []
+        if k in plan.controller_starts:
+            ctl = new_controller()
+            held_g, held_f = [], []
+        if k in plan.absent:
+            ctl = None
+        elif k in plan.stalled:
+            held_g += ground_now
+            held_f += feedback_now
+        elif ctl is not None:
+            if held_g or held_f:  # the stall is over: the newest samples of each queue
+                ground_now = held_g[-QUEUE_DEPTH:] + ground_now
+                feedback_now = held_f[-QUEUE_DEPTH:] + feedback_now
+                held_g, held_f = [], []
+            if len(ground_now) == 1 and len(feedback_now) == 1:
+                ctl.ground(*ground_now[0])
+                answer = ctl.feedback(*feedback_now[0], stamp)
+                if answer is not None:
+                    latest_a = answer
+            else:  # in stamp order, a ground sample before the feedback of its stamp
+                msgs = sorted([(s, 0, v) for s, v in ground_now]
+                              + [(s, 1, v) for s, v in feedback_now])
+                for s, kind, v in msgs:
+                    if kind == 0:
+                        ctl.ground(s, v)
+                    else:
+                        answer = ctl.feedback(s, v, stamp)
+                        if answer is not None:
+                            latest_a = answer
+            ctl.check(stamp)
+            ctl.events.clear()
+        if ctl is None:
+            append((0.0, 0.0, 0.0, applied_a, out.stroke_m, out.x_machine_m, out.v_machine_m_s,
+                    out.pressure_a_pa, out.pressure_b_pa, out.force_n, out.at_end_stop, False))
+        else:
+            append((ctl.command_v, ctl.feedback_v, ctl.output_v, applied_a, out.stroke_m,
+                    out.x_machine_m, out.v_machine_m_s, out.pressure_a_pa, out.pressure_b_pa,
+                    out.force_n, out.at_end_stop, ctl.saturated))
+        state = plant.step(state, applied_a, g_now, g_next)
     cols = np.array(rows, dtype=float).reshape(n, 12).T
     c = list(cols)
     return SimResult(t[:n], gx[:n], gv[:n], ga[:n], command_v=c[0], feedback_v=c[1],

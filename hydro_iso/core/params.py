@@ -226,6 +226,10 @@ class ControllerParams(Validated):
                               lo_open=True)
     control_rate_hz: float = p(1000.0, "Hz", "control (and plant sample) rate", 1.0, 1e5,
                                read_only=True)
+    pinned_limit_s: float = p(0.05, "s", "output at its limit for longer than this = a "
+                              "command out of its physical range: WARN and a bumpless restart "
+                              "of the command generator (one period of the 20 Hz case-2 "
+                              "motion)", 0.0, 1e3, lo_open=True)
 
     def check_consistency(self) -> None:
         nyquist = 0.5 * self.control_rate_hz
@@ -253,6 +257,15 @@ class SensorParams(Validated):
                            "double integrator", 0.0, 100.0, lo_open=True)
     highpass_damping: float = p(0.7071, "1", "damping of the double-integrator high-pass",
                                 0.05, 10.0)
+    restart_highpass_hz: float = p(20.0, "Hz", "high-pass corner at every (re)start of the "
+                                   "command generator; relaxes as 1/t to highpass_hz, so an "
+                                   "unknown initial ground velocity decays fast (0 = off)",
+                                   0.0, 1e4)
+    restart_relax_s: float = p(4.0, "s", "time the (re)start corner takes to relax to "
+                               "highpass_hz", 0.0, 1e4)
+    gap_fill_samples: float = p(1.0, "samples", "up to this many lost ground samples are "
+                                "interpolated; a longer gap restarts the command generator",
+                                0.0, 1000.0)
     seed: float = p(1.0, "1", "noise seed", 0.0, 2**31)
 
 

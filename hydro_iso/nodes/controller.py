@@ -19,22 +19,23 @@ validated by :class:`~hydro_iso.core.params.ControllerParams` and an invalid val
 with its ParameterError text.  The command-generator settings and the two plant constants it
 needs (transducer and valve-driver gains) are read-only.
 
-Faults (realtime; see :mod:`.watchdog`):
+Faults: the command path and its supervision are one ROS-free object,
+:class:`~hydro_iso.core.command.SupervisedController` (the same one ``hydro-iso simulate`` runs
+with ``--fault``); this node only passes messages in and publishes what comes out:
 
-* invalid messages (non-finite, absurd, wrong lengths or joint names, stamps not after the
-  previous one or more than ``max_stamp_skew_s`` from the wall clock) are dropped, counted per
-  topic and reported on ``/diagnostics`` (WARN);
-* ground sensor silent (newest sample older than ``ground_timeout_periods`` at a feedback
-  sample) or frozen (``ground_frozen_samples`` identical values): the command generator is no
-  longer fed, its output ramps to 0 V over ``ground_fade_s`` (the PID then holds the stroke at
-  0) and /diagnostics says WARN; when samples return the double integrator is restarted from
-  rest and the residual of the old command keeps fading (no jump);
-* feedback lost (none for ``feedback_timeout_periods``, default 50 ms: by then the plant's
-  watchdog has ramped the valve to zero) or resumed after such a gap: the PID is reset (no
-  wind-up; it never runs without feedback).  While feedback is missing, ground samples are
-  integrated as they arrive, so the command generator stays current; if ground samples were
-  lost too (e.g. this process was stopped), it is restarted from rest.  /diagnostics says
-  ERROR while feedback is missing.
+* invalid messages (non-finite, absurd, wrong lengths or joint names, stamps more than
+  ``max_stamp_skew_s`` from the wall clock) are dropped, counted per topic and reported on
+  ``/diagnostics`` (WARN); ground samples are integrated on their stamps: duplicates and
+  out-of-order samples are dropped and counted, short gaps filled, long gaps restart the
+  command generator from rest (bumpless), late samples get a predicted command;
+* ground sensor silent (newest sample older than ``ground_timeout_periods``) or frozen
+  (``ground_frozen_samples`` identical values): the command ramps to 0 V over
+  ``ground_fade_s``, WARN; the generator restarts when samples return;
+* a command out of its physical range (more stroke than ``stroke_limit_m``, or the output at
+  its limit for ``pinned_limit_s``): WARN and a bumpless restart of the generator;
+* feedback lost (none for ``feedback_timeout_periods``) or resumed after such a gap: the PID is
+  reset and the command ramps in from 0 V (no wind-up, a restarted plant is not slammed);
+  /diagnostics says ERROR while feedback is missing.  Stale feedback samples are not answered.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
-from hydro_iso.core.loop import ControllerStep
+from hydro_iso.core.command import SupervisedController, Supervision
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 from hydro_iso.nodes import convert, qos, wire
 from hydro_iso.nodes.guard import InputGuard
@@ -58,17 +59,10 @@ from hydro_iso.nodes.params import SchemaNode
 from hydro_iso.nodes.runlog import CONTROLLER_COLUMNS, SampleLog
 from hydro_iso.nodes.spin import run_node
 from hydro_iso.nodes.timing import PeriodStats, steady_clock, timing_status
-from hydro_iso.nodes.watchdog import (
-    DIAG_MIN_SPACING_S,
-    DIAG_PERIOD_S,
-    Fade,
-    FeedbackSupervisor,
-    GroundSupervisor,
-    Rejections,
-)
+from hydro_iso.nodes.watchdog import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, Rejections
 
-PLANT_CONSTANTS = ("transducer_v_per_m", "valve_driver_a_per_v")
-MAX_BUFFERED_IMU = 1000
+PLANT_CONSTANTS = ("transducer_v_per_m", "valve_driver_a_per_v", "stroke_limit_m")
+_DEFAULTS = Supervision()
 
 
 class Controller(InputGuard, SchemaNode):
@@ -90,23 +84,28 @@ class Controller(InputGuard, SchemaNode):
             "keep_log", False, "keep the per-sample log in memory (implied by log_file; off "
             "for long runs: memory grows ~0.6 kB per sample)"))
         self.feedback_timeout_periods = self.declare_number(
-            "feedback_timeout_periods", 50.0, "no /joint_states for this long = feedback lost "
-            "(PID reset, ERROR)", "periods", 1.0, 1e6)
+            "feedback_timeout_periods", _DEFAULTS.feedback_timeout_periods,
+            "no /joint_states for this long = feedback lost (PID reset, ERROR)", "periods",
+            1.0, 1e6)
         self.ground_timeout_periods = self.declare_number(
-            "ground_timeout_periods", 50.0, "newest /ground/imu sample older than this at a "
-            "feedback sample = ground sensor silent", "periods", 1.0, 1e6)
+            "ground_timeout_periods", _DEFAULTS.ground_timeout_periods,
+            "newest /ground/imu sample older than this at a feedback sample = ground sensor "
+            "silent", "periods", 1.0, 1e6)
         self.ground_frozen_samples = self.declare_number(
-            "ground_frozen_samples", 500.0, "this many identical /ground/imu values = frozen "
-            "sensor (0 = off)", "samples", 0.0, 1e9, integer=True)
+            "ground_frozen_samples", float(_DEFAULTS.ground_frozen_samples),
+            "this many identical /ground/imu values = frozen sensor (0 = off)", "samples", 0.0,
+            1e9, integer=True)
         self.ground_fade_s = self.declare_number(
-            "ground_fade_s", 0.1, "ground fault: the command ramps to 0 V over this time", "s",
-            0.0, 100.0, lo_open=True)
+            "ground_fade_s", _DEFAULTS.ground_fade_s, "ground fault, restart or resumption: "
+            "the command ramps over this time", "s", 0.0, 100.0, lo_open=True)
         self.max_stamp_skew_s = self.declare_number(
             "max_stamp_skew_s", 1.0, "realtime: drop samples stamped further than this from "
             "the wall clock (0 = off)", "s", 0.0, 1e9)
         self.rate_hz = self.ctrl.control_rate_hz
-        self.step = ControllerStep(self.plant_consts, self.ctrl if self.enabled else None,
-                                   self.sensor, 1.0 / self.rate_hz)
+        self.core = SupervisedController(
+            self.plant_consts, self.ctrl if self.enabled else None, self.sensor,
+            Supervision(self.feedback_timeout_periods, self.ground_timeout_periods,
+                        round(self.ground_frozen_samples), self.ground_fade_s))
         lockstep = self.mode == "lockstep"
         self._cmd_pub = self.create_publisher(Float64MultiArray, contract.VALVE_COMMANDS.name,
                                               qos.command_qos(lockstep))
@@ -119,26 +118,14 @@ class Controller(InputGuard, SchemaNode):
         self.create_subscription(Imu, contract.GROUND_IMU.name, self._on_imu,
                                  qos.sample_qos(lockstep), raw=True)
         self.log = SampleLog(CONTROLLER_COLUMNS)
-        self._imu: deque[tuple[int, float]] = deque()  # realtime: (stamp, accel) not yet used
-        self._imu_by_stamp: dict[int, float] = {}
+        self._imu_by_stamp: dict[int, float] = {}  # lockstep: ground samples by stamp
         self._pending: dict[int, float] = {}  # lockstep: feedback stamp -> stroke
         self._last_stamp: int | None = None
         self.samples = 0
         self.saturations = 0
-        self.stale_ground = 0
         self.rejected = Rejections()
-        period_ns = round(1e9 / self.rate_hz)
-        self.feedback = FeedbackSupervisor(period_ns, self.feedback_timeout_periods)
-        self.ground = GroundSupervisor(round(1e9 / self.sensor.accel_rate_hz),
-                                       self.ground_timeout_periods,
-                                       round(self.ground_frozen_samples))
-        self._fade = Fade(1.0 / self.rate_hz, self.ground_fade_s)
-        self._imu_newest: int | None = None
-        self._imu_used: int | None = None  # stamp of the newest sample integrated
-        self._imu_floor = -1  # ground samples stamped at or before this are not integrated
-        self.reinitialisations = 0
         self._compute_us: deque[float] = deque(maxlen=1000)
-        self.stats = PeriodStats(period_ns)
+        self.stats = PeriodStats(round(1e9 / self.rate_hz))
         self._closed = False
         self._diag_due = False
         self._diag_last = 0.0
@@ -149,12 +136,16 @@ class Controller(InputGuard, SchemaNode):
         self.get_logger().info(f"{self.mode}: {'PID' if self.enabled else 'passive (0 A)'} at "
                                f"{self.rate_hz:g} Hz")
 
+    @property
+    def step(self) -> SupervisedController:
+        """The core controller (command path, PID, supervision)."""
+        return self.core
+
     # -- parameters ---------------------------------------------------------------------------
 
     def _on_gains(self, new: ControllerParams) -> None:
         self.ctrl = new
-        if self.step.pid is not None:
-            self.step.pid.set_params(new)
+        self.core.set_params(new)
         self.get_logger().info("controller parameters changed (bumpless)")
 
     # -- samples ------------------------------------------------------------------------------
@@ -185,33 +176,11 @@ class Controller(InputGuard, SchemaNode):
         if skew:
             self._reject(topic, skew)
             return
-        if self._imu_newest is not None and stamp <= self._imu_newest:
-            self._reject(topic, "stamp not after the previous sample (repeated or old)")
-            return
-        self._imu_newest = stamp
-        self.ground.sample(stamp, accel)
-        self._imu.append((stamp, accel))
-        limit = 0 if self.feedback.lost else MAX_BUFFERED_IMU
-        while len(self._imu) > limit:  # no feedback samples: keep the integrator current
-            self._integrate(*self._imu.popleft())
-
-    def _integrate(self, stamp_ns: int, accel: float) -> None:
-        """One ground sample into the command generator; after a gap in the samples (lost:
-        its state is stale) the generator restarts from rest first, the old command fading
-        out."""
-        if stamp_ns <= self._imu_floor:
-            return  # from before a restart of the generator
-        last = self._imu_used
-        gap = self.ground.timeout_periods * self.ground.period_ns
-        if last is not None and stamp_ns - last > gap:
-            # fade the old command out; not while feedback is missing (the PID will restart
-            # from rest with the valve at 0 A, a stale command must not come back)
-            self._fade.start(0.0 if self.feedback.lost
-                             else self.step.command_v + self._fade.value)
-            self._restart_command_generator(stamp_ns - 1)
-            self.get_logger().warning("ground samples lost: command generator restarted")
-        self._imu_used = stamp_ns
-        self.step.update_ground(accel)
+        why = self.core.ground(stamp, accel)
+        if why:
+            self._reject(topic, why)
+        if self.core.events:
+            self._log_events()
 
     def _on_joint_states(self, msg: bytes | JointState) -> None:
         topic = contract.JOINT_STATES.name
@@ -233,78 +202,35 @@ class Controller(InputGuard, SchemaNode):
         if self._last_stamp is not None and j.stamp_ns <= self._last_stamp:
             self._reject(topic, "stamp not after the previous sample (repeated or old)")
             return
-        age_ns = time.time_ns() - j.stamp_ns
-        if age_ns > self.feedback.timeout_periods * self.feedback.period_ns:
-            # e.g. queued while this process was stopped: answering it would put an old
-            # command on the valve; the next fresh sample re-initialises the PID
-            self.feedback.lost = True
-            self._reject(topic, f"stale sample ({age_ns / 1e6:.0f} ms old)")
-            return
-        if self.feedback.arrived(j.stamp_ns, time.monotonic_ns()):
-            self._reinitialise("feedback resumed after a gap", j.stamp_ns)
-        self._ground_command(j.stamp_ns)
-        self._feedback(j.stamp_ns, j.position)
+        t0 = time.perf_counter_ns()
+        now = time.time_ns()
+        # wakeup: callback start (wall clock) - the sample's stamp (the plant's deadline)
+        self.stats.add(now, j.stamp_ns)
+        current = self.core.feedback(j.stamp_ns, j.position, now)
+        if current is None:
+            self._reject(topic, f"stale sample ({(now - j.stamp_ns) / 1e6:.0f} ms old)")
+        else:
+            self._publish_command(j.stamp_ns, current, t0)
+        if self.core.events:
+            self._log_events()
 
-    def _ground_command(self, stamp_ns: int) -> None:
-        """Realtime: the command u_c for feedback sample ``stamp_ns`` from the buffered ground
-        samples, or the fading fallback while the ground sensor is silent or frozen."""
-        before = self.ground.fault
-        fault = self.ground.at_feedback(stamp_ns)
-        step = self.step
-        if fault != before:
+    def _log_events(self) -> None:
+        log = self.get_logger()
+        for level, text in self.core.drain_events():
             self._diag_due = True
-            if fault and not before:
-                self._fade.start(step.command_v + self._fade.value)
-                self.get_logger().warning(f"ground sensor {fault}: command ramps to 0 V")
-            elif not fault:  # from now on: a backlog of old samples would kick it
-                self._restart_command_generator(stamp_ns - self.ground.period_ns)
-                self.get_logger().info("ground sensor back: command generator restarted")
-        used = 0
-        imu = self._imu
-        while imu and imu[0][0] <= stamp_ns:
-            sample = imu.popleft()
-            if not fault:
-                self._integrate(*sample)
+            if level == "error":
+                log.error(text)
+            elif level == "warn":
+                log.warning(text)
             else:
-                self._imu_used = sample[0]  # skipped on purpose, restarted on recovery
-            used += 1
-        if used == 0:
-            self.stale_ground += 1
-        residual = self._fade.next()
-        step.command_v = residual if fault else step.cmdgen.last_v + residual
-
-    def _restart_command_generator(self, from_stamp_ns: int) -> None:
-        """The double integrator from rest, fed only samples stamped after ``from_stamp_ns``
-        (the old command's residual keeps fading)."""
-        self.step.cmdgen.filter.reset()
-        self.step.cmdgen.last_v = 0.0
-        self._imu_floor = from_stamp_ns
-        self._imu_used = None
-        self._imu = deque(s for s in self._imu if s[0] > from_stamp_ns)
-
-    def _reinitialise(self, why: str, stamp_ns: int) -> None:
-        """PID from rest (no wind-up; the plant's valve is at 0 A by now).  The command
-        generator is kept if it integrated the ground samples while feedback was missing (its
-        command is the right one); if it did not (this process was stopped: samples lost), it
-        restarts from 0 V with the samples from ``stamp_ns`` on."""
-        if self.step.pid is not None:
-            self.step.pid.reset()
-        gap = self.ground.timeout_periods * self.ground.period_ns
-        if self._imu_used is None or stamp_ns - self._imu_used > gap:
-            self._restart_command_generator(stamp_ns - self.ground.period_ns)
-        self._fade.start(0.0)
-        self.reinitialisations += 1
-        self._diag_due = True
-        self.get_logger().warning(f"{why}: PID and command generator re-initialised")
+                log.info(text)
 
     def _supervise(self) -> None:
         """Realtime timer: feedback lost?  Diagnostics at 1 Hz, and at once (at most 2 Hz)
         on a state change."""
-        if self.feedback.check(time.monotonic_ns()):
-            if self.step.pid is not None:
-                self.step.pid.reset()  # frozen at rest: no wind-up while the plant is silent
-            self._diag_due = True
-            self.get_logger().error("no feedback on /joint_states: PID reset, no commands")
+        self.core.check(time.time_ns())
+        if self.core.events:
+            self._log_events()
         since = time.monotonic() - self._diag_last
         if since >= DIAG_PERIOD_S or (self._diag_due and since >= DIAG_MIN_SPACING_S):
             self._diag_due = False
@@ -312,36 +238,34 @@ class Controller(InputGuard, SchemaNode):
 
     def _drain(self) -> None:
         """Lockstep: process pending feedback samples in stamp order while their ground
-        sample is there."""
+        sample is there (the calls of the offline loop, in its order)."""
         while self._pending:
             stamp = min(self._pending)
             accel = self._imu_by_stamp.pop(stamp, None)
             if accel is None:
                 return
-            self.step.update_ground(accel)
-            self._feedback(stamp, self._pending.pop(stamp))
+            t0 = time.perf_counter_ns()
+            self.core.ground(stamp, accel)
+            current = self.core.feedback(stamp, self._pending.pop(stamp), stamp)
+            self.core.events.clear()
+            self._publish_command(stamp, 0.0 if current is None else current, t0)
             for old in [s for s in self._imu_by_stamp if s < stamp]:
                 del self._imu_by_stamp[old]
 
-    def _feedback(self, stamp_ns: int, stroke_m: float) -> None:
-        """PID on feedback sample ``stamp_ns``; publishes the command at once."""
-        t0 = time.perf_counter_ns()
-        if self.mode == "realtime":
-            # wakeup: callback start (wall clock) - the sample's stamp (the plant's deadline)
-            self.stats.add(time.time_ns(), stamp_ns)
-        current = self.step.update_feedback(stroke_m)
+    def _publish_command(self, stamp_ns: int, current: float, t0: int) -> None:
+        """Publish the command answering feedback sample ``stamp_ns`` at once."""
         self._cmd_pub.publish(wire.command_bytes(current, stamp_ns))
         dt = time.perf_counter_ns() - t0
         self.stats.add_compute(dt)
-        pid = self.step.pid
-        saturated = bool(pid is not None and pid.saturated)
+        core = self.core
+        saturated = core.saturated
         self.saturations += saturated
         self._last_stamp = stamp_ns
         self.samples += 1
         self._compute_us.append(dt / 1e3)
         if self.keep_log:  # else nothing per sample is kept (long runs)
-            self.log.append(stamp_ns, self.step.command_v, self.step.feedback_v,
-                            self.step.output_v, current, float(saturated), dt)
+            self.log.append(stamp_ns, core.command_v, core.feedback_v, core.output_v, current,
+                            float(saturated), dt)
 
     # -- diagnostics / shutdown ---------------------------------------------------------------
 
@@ -349,16 +273,27 @@ class Controller(InputGuard, SchemaNode):
         self._diag_last = time.monotonic()
         snap = self.stats.snapshot()
         comp = np.array(self._compute_us) if self._compute_us else np.zeros(1)
+        core = self.core
+        counts = core.counts
+        path = core.path
+        fsup = core.feedback_sup
         extra = {
             "mode": self.mode, "enabled": str(self.enabled), "samples": str(self.samples),
-            "saturations": str(self.saturations), "stale_ground_samples": str(self.stale_ground),
+            "saturations": str(self.saturations), "stale_ground_samples": str(counts.late),
             "bad_messages": str(self.bad_messages),
             **{f"bad_messages{topic}": str(n) for topic, n in self.rejected.counts.items()},
             "last_bad_message": self.rejected.last_reason,
-            "feedback_lost": str(self.feedback.lost), "feedback_losses": str(self.feedback.losses),
-            "ground_fault": self.ground.fault or "none",
-            "ground_faults": str(self.ground.faults),
-            "reinitialisations": str(self.reinitialisations),
+            "feedback_lost": str(fsup.lost), "feedback_losses": str(fsup.losses),
+            "ground_fault": path.fault or "none",
+            "ground_faults": str(path.faults),
+            "reinitialisations": str(counts.reinitialisations),
+            "ground_duplicates": str(counts.duplicates),
+            "ground_out_of_order": str(counts.out_of_order),
+            "ground_lost": str(counts.lost), "ground_filled": str(counts.filled),
+            "ground_late": str(counts.late), "ground_held": str(counts.held),
+            "command_restarts": str(counts.restarts),
+            "command_range_restarts": str(counts.range_restarts),
+            "stale_feedback": str(counts.stale_feedback),
             "compute_p50_us": f"{np.percentile(comp, 50):.1f}",
             "compute_p99_us": f"{np.percentile(comp, 99):.1f}",
             "compute_max_us": f"{comp.max():.1f}",
@@ -369,12 +304,12 @@ class Controller(InputGuard, SchemaNode):
             status.level = status.OK
             status.message = f"{self.mode}, {self.samples} samples"
         new_bad = self.rejected.new_since_report()
-        if self.feedback.lost:
+        if fsup.lost:
             status.level = status.ERROR
             status.message = "no feedback on /joint_states: PID reset, not commanding"
-        elif self.ground.fault:
+        elif path.fault:
             status.level = max(status.level, status.WARN)
-            status.message = (f"ground sensor {self.ground.fault}: not compensating, command "
+            status.message = (f"ground sensor {path.fault}: not compensating, command "
                               "ramped to 0 V")
         elif new_bad:
             status.level = max(status.level, status.WARN)

@@ -102,7 +102,7 @@ def plant(ros_context: Any) -> Iterator[Any]:
 def controller_state_finite(node: Any) -> bool:
     pid = node.step.pid
     values = [node.step.command_v, node.step.output_v, pid.integral, pid._d, pid._ffd,
-              node.step.cmdgen.filter.s1, node.step.cmdgen.filter.s2]
+              node.step.path.gen.x_m, node.step.path.gen.v_m_s]
     return all(math.isfinite(v) for v in values)
 
 
@@ -127,11 +127,11 @@ def test_controller_drops_and_counts_every_bad_message(controller: Any,
     # no DDS in the loop; the node publishes serialized commands (nodes.wire)
     node._cmd_pub.publish = lambda data: published.append(wire.command_value(data).current_a)
     for msg in restamped(batch):
-        bad0, samples0, imu0 = node.bad_messages, node.samples, node.ground.newest_stamp_ns
+        bad0, samples0, imu0 = node.bad_messages, node.samples, node.core.counts.ground_samples
         # the subscriptions are raw: feed the serialized bytes, as DDS does
         if isinstance(msg, Imu):
             node._on_imu(serialize_message(msg))
-            used = node.ground.newest_stamp_ns != imu0
+            used = node.core.counts.ground_samples != imu0
         else:
             node._on_joint_states(serialize_message(msg))
             used = node.samples == samples0 + 1
