@@ -2,8 +2,8 @@
 
 Each suite's ``conftest.py`` provides ``domain_id`` from its own ROS_DOMAIN_ID range, so
 concurrent suites never share a domain: analysis 20-39, bag 40-59, nodes 60-99 (realtime process
-test 105-109), bench 100-119, faults 120-159, replay 160-179, wire 180-199.  Discovery stays on
-this host.
+test 105-109), bench 100-119, faults 120-159, replay 160-179, wire 180-199, user 221-229.
+Discovery stays on this host.
 """
 
 from __future__ import annotations
@@ -15,20 +15,22 @@ import pytest
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
-#: Tests that run the realtime loop as SCHED_FIFO processes on this 2-core machine: their
-#: physics and timing assertions stay strict, but one run can be spoiled by the scheduler
-#: (a stalled DDS peer, a spurious watchdog trip). They get two reruns; a real regression
-#: fails all three (pytest-rerunfailures reports every rerun).
-REALTIME_MODULES = ("test_processes", "test_replay", "test_contract", "test_scenarios",
-                    "test_bench")
+#: Rerun policy (issue 10): no module gets reruns.  A test that measures the scheduler (the
+#: realtime loop as processes on this 2-core machine, judged on timing or on what timing
+#: spoils) may carry ``@pytest.mark.flaky(reruns=2, reruns_delay=1, reason=...)`` itself, with
+#: the reason it measures the scheduler; lockstep, offline, bag and parameter tests never rerun.
+#: A rerun marker without a reason is refused at collection.  (A rerun does not run a
+#: module-scoped fixture again unless the fixture itself raised: a marker on a test that only
+#: checks a module fixture's output is useless.)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
-        module = getattr(item, "module", None)
-        if module is not None and module.__name__.rsplit(".", 1)[-1] in \
-                REALTIME_MODULES:
-            item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=1))
+        for mark in item.iter_markers("flaky"):
+            if not str(mark.kwargs.get("reason", "")).strip():
+                raise pytest.UsageError(
+                    f"{item.nodeid}: a rerun (flaky) marker needs a reason= saying why the "
+                    "test measures the scheduler")
 
 
 @pytest.fixture

@@ -17,6 +17,9 @@ def assert_ok(result: faults.ScenarioResult) -> None:
     assert result.ok, f"{result.name}: {result.failures}; measured {result.measured}"
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="judges trip detection within periods and the ramp in ms of a realtime "
+                          "loop")
 def test_controller_stall_trips_within_two_periods_and_resumes_bumplessly(
         tmp_path: Path, domain_id: int) -> None:
     r = faults.controller_stall(tmp_path, domain_id, stall_s=0.8)
@@ -27,12 +30,16 @@ def test_controller_stall_trips_within_two_periods_and_resumes_bumplessly(
     assert abs(m["current_step_at_resumption_a"]) <= 0.005
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="judges detection and safe state in ms of a realtime loop")
 def test_controller_killed_leaves_the_valve_at_zero(tmp_path: Path, domain_id: int) -> None:
     r = faults.controller_killed(tmp_path, domain_id)
     assert_ok(r)
     assert r.measured["valve_current_now_a"] == 0.0
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="judges the fault report and recovery times of a realtime loop")
 def test_silent_ground_sensor_fades_the_command_and_recovers(tmp_path: Path,
                                                              domain_id: int) -> None:
     r = faults.ground_stall(tmp_path, domain_id)
@@ -40,20 +47,29 @@ def test_silent_ground_sensor_fades_the_command_and_recovers(tmp_path: Path,
     assert r.measured["warn_after_sigstop_ms"] < 50 + 1e3 * 0.5 + 100  # timeout + spacing
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="a realtime loop must keep running through the frozen interval")
 def test_frozen_ground_sensor_is_reported(tmp_path: Path, domain_id: int) -> None:
     assert_ok(faults.ground_frozen(tmp_path, domain_id, frozen_s=0.6))
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="judges the controller's reaction in ms and the resumed rate of a "
+                          "realtime loop")
 def test_plant_death_is_noticed_without_wind_up(tmp_path: Path, domain_id: int) -> None:
     r = faults.plant_killed(tmp_path, domain_id)
     assert_ok(r)
     assert not math.isnan(r.measured["controller_error_after_kill_ms"])
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="judges the command count of a realtime loop over a time window")
 def test_bad_messages_are_dropped_and_the_loop_runs_on(tmp_path: Path, domain_id: int) -> None:
     assert_ok(faults.bad_messages(tmp_path, domain_id, n=200))
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="judges the loss in seconds and the plant rate of a realtime loop")
 def test_recorder_killed_loses_at_most_one_flush_interval(tmp_path: Path) -> None:
     r = faults.recorder_killed(tmp_path, 216)  # domains 200-219: the recorder tests' range
     assert_ok(r)
@@ -61,6 +77,8 @@ def test_recorder_killed_loses_at_most_one_flush_interval(tmp_path: Path) -> Non
     assert r.measured["sequence_gaps"] == 0
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="judges the time to stop and the plant rate of a realtime loop")
 def test_disk_full_stops_the_recorder_and_the_loop_runs_on(tmp_path: Path) -> None:
     try:
         r = faults.disk_full(tmp_path, 217)

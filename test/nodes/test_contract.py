@@ -68,6 +68,9 @@ class StandInDriver(Node):
         self.loop.stop()
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="in-process realtime plant: the checker judges its rate and the stop "
+                          "within the watchdog timeout on 2 shared cores")
 def test_plant_node_passes_the_contract(ros_context: object, executor: Any) -> None:
     from rclpy.parameter import Parameter
 
@@ -83,6 +86,9 @@ def test_plant_node_passes_the_contract(ros_context: object, executor: Any) -> N
     assert plant.hold.trips >= 1  # the watchdog brought the current to zero
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="in-process realtime driver: the checker judges its rate and the stop "
+                          "within the watchdog timeout on 2 shared cores")
 def test_stand_in_driver_passes_the_contract(ros_context: object, executor: Any) -> None:
     driver = StandInDriver(context=ros_context)
     executor.add_node(driver)
@@ -106,6 +112,9 @@ def test_checker_rejects_a_wrong_driver(ros_context: object, executor: Any, sign
     assert any(expected in f for f in report.failures), report.describe()
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="controller and ground emulator processes closing a realtime loop "
+                          "through the driver: a stall spoils the compensation figure")
 def test_controller_runs_unchanged_against_the_driver(ros_context: Any, executor: Any,
                                                       domain_id: int, tmp_path: Any) -> None:
     """Hardware swap: ground emulator and controller executables (separate processes) with

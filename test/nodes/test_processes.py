@@ -87,6 +87,9 @@ def realtime_probe_context(domain_id: int) -> Iterator[tuple[Any, Any, Any]]:
         ctx.try_shutdown()
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="realtime loop as processes on 2 shared cores: a stalled DDS peer or a "
+                          "late wakeup spoils the rates and isolation of one run")
 def test_realtime_processes_isolate_case2(domain_id: int, tmp_path: Path) -> None:
     with realtime_probe_context(domain_id) as (_, probe, executor):
         run_realtime_case2_with_probe(probe, executor, domain_id, tmp_path)

@@ -43,7 +43,12 @@ def _run(bag: Path | None, record: Path | None, controller: str = "tuned",
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, RunOutcome]]:
     bag = tmp_path_factory.mktemp("replay") / "original"
-    yield bag, _run(None, bag)
+    out = _run(None, bag)
+    # a realtime recording spoiled by the scheduler (lost /sim/ground samples) fails here, in
+    # the fixture, so that the realtime test's rerun records again (a rerun reuses a module
+    # fixture that succeeded); the lockstep test then replays a complete recording
+    load_recorded_ground(bag)
+    yield bag, out
 
 
 def _grid(g: RecordedGround, t_from_s: float, t_to_s: float) -> np.ndarray:
@@ -129,6 +134,10 @@ def test_a_bag_with_lost_ground_samples_is_refused(tmp_path: Path) -> None:
 
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="realtime loop as processes (the recording fixture and two "
+                          "replays): a stalled peer spoils one run's isolation; a failed "
+                          "recording fixture is retried here")
 def test_replayed_ground_drives_new_realtime_runs(recorded: tuple[Path, RunOutcome],
                                                   tmp_path: Path) -> None:
     bag, original = recorded
