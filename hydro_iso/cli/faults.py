@@ -23,6 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run only these scenarios (default: all)")
     parser.add_argument("--domain-id", type=int, default=140,
                         help="first ROS domain id (one per scenario; default 140)")
+    parser.add_argument("--domain-count", type=int, default=0, metavar="N",
+                        help="cycle through N domain ids from --domain-id (the scenarios run "
+                        "one after another; default: one per scenario)")
     parser.add_argument("--work-dir", type=Path, help="node logs go here (default: a temp dir)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -40,11 +43,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"hydro-iso faults: unknown scenario(s) {', '.join(unknown)}; known: "
               f"{', '.join(SCENARIOS)}")
         return 2
+    if args.domain_count < 0 or not 0 <= args.domain_id <= 232 - max(args.domain_count, 1):
+        print(f"hydro-iso faults: --domain-id {args.domain_id} / --domain-count "
+              f"{args.domain_count}: ROS domain ids must stay within 0-232")
+        return 2
+    count = args.domain_count or len(names)
     work = args.work_dir or Path(tempfile.mkdtemp(prefix="hydro-iso-faults-"))
     results = []
     for i, name in enumerate(names):
         try:
-            results.append(SCENARIOS[name](work / name, args.domain_id + i))
+            results.append(SCENARIOS[name](work / name, args.domain_id + i % count))
         except RuntimeError as err:  # the loop did not start
             print(f"hydro-iso faults: {name}: {err}")
             return 1

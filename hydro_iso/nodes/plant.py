@@ -9,12 +9,17 @@ and t_k+1 (first-order hold), taken from ``/sim/ground``.
 
 * realtime: a deadline thread (:class:`~hydro_iso.nodes.timing.DeadlineLoop`) runs the
   samples at ``rate_hz`` on absolute deadlines of the steady clock.  Commands are latched by a
-  :class:`~hydro_iso.nodes.watchdog.CommandHold`: commands older than ``deadline_periods``
-  periods ramp the current to zero over ``watchdog_ramp_s``.  The loop starts when a ground
-  sample is there (``ground_input = sim``), a ``/valve/commands`` writer and
-  ``min_subscribers`` readers of ``/joint_states`` are matched, plus ``start_delay_s`` (or
-  after ``start_timeout_s`` in any case): the controller must see the ground motion from its
-  start, or its double integrator begins with a velocity error and drifts.
+  :class:`~hydro_iso.nodes.watchdog.CommandHold`: the newest command is held (as a DAC
+  does) until it is older than ``watchdog_timeout_s``, then the current ramps to zero over
+  ``watchdog_ramp_s`` (defaults from the physics: README, "Faults, bad input and safe state").
+  The first command after the start, a trip or a deactivation is approached from the safe
+  state (bumpless); labelled commands that answer no sample of this run, duplicates and
+  out-of-order ones are dropped, a late command that is the newest is applied.
+  The loop starts when a ground sample is there (``ground_input = sim``), a
+  ``/valve/commands`` writer and ``min_subscribers`` readers of ``/joint_states`` are
+  matched, plus ``start_delay_s`` (or after ``start_timeout_s`` in any case): the controller
+  must see the ground motion from its start, or its double integrator begins with a velocity
+  error and drifts.
 * lockstep: publishes ``/clock``; it advances k -> k+1 only when the ground sample stamped
   t_k+1 and the command answering sample k-1 (by its stamp label) have arrived.  The run then
   equals the offline :func:`~hydro_iso.core.loop.simulate` sample for sample.
@@ -83,7 +88,14 @@ from hydro_iso.nodes.timing import (
     timing_status,
     wall_offset_ns,
 )
-from hydro_iso.nodes.watchdog import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, CommandHold, Rejections
+from hydro_iso.nodes.watchdog import (
+    DIAG_MIN_SPACING_S,
+    DIAG_PERIOD_S,
+    WATCHDOG_RAMP_S,
+    WATCHDOG_TIMEOUT_S,
+    CommandHold,
+    Rejections,
+)
 
 ACK_TIMEOUT_S = 3.0  # at exit: longest wait for lagging reliable readers (e.g. a recorder)
 
@@ -111,11 +123,14 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self.keep_log = bool(self.log_file) or bool(self.declare_value(
             "keep_log", False, "keep the per-sample log in memory (implied by log_file; off "
             "for long runs: memory grows ~0.6 kB per sample)"))
-        self.timeout_periods = self.declare_number(
-            "deadline_periods", 2.0, "watchdog: commands older than this many periods ramp "
-            "the current to zero", "periods", 0.0, 1e6, lo_open=True)
+        self.timeout_s = self.declare_number(
+            "watchdog_timeout_s", WATCHDOG_TIMEOUT_S, "watchdog: a held valve command older "
+            "than this is taken for a dead controller and the current ramps to 0 A (a held "
+            "current only offsets the stroke by <= 13 um, so this need only exceed the "
+            "scheduler's worst gaps)", "s", 0.0, 3600.0, lo_open=True)
         self.ramp_s = self.declare_number(
-            "watchdog_ramp_s", 0.05, "watchdog: time to ramp full-scale current to 0", "s",
+            "watchdog_ramp_s", WATCHDOG_RAMP_S, "watchdog: time to ramp full-scale current to "
+            "0 A (>> the 7 ms period of the machine mode: no transient)", "s",
             0.0, 100.0, lo_open=True)
         self.start_timeout_s = self.declare_number(
             "start_timeout_s", 3.0, "realtime: start without a /valve/commands publisher "
@@ -149,6 +164,7 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                           if self.stop_at_duration else math.inf)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                                qos.diagnostics_qos())
+        self.timeout_periods = self.timeout_s * self.rate_hz
         self.hold = CommandHold(self.period_ns, self.timeout_periods, self.ramp_s,
                                 self.params.valve_max_current_a)
         self.hold.disable()
@@ -172,7 +188,6 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self._latency_lock = threading.Lock()
         self._latency_window: deque[float] = deque(maxlen=round(self.rate_hz))
         self._tripped_reported = False
-        self._trip_stamp_ns: int | None = None  # stamp of the sample at the latest trip
         self._diag_due = False
         self._entities: list[Any] = []
         self._diag_last = 0.0
@@ -313,21 +328,19 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         except convert.ConversionError as err:
             self._reject(contract.VALVE_COMMANDS.name, str(err))
             return
-        trip_stamp = self._trip_stamp_ns
-        if (self.mode == "realtime" and self.hold.tripped and trip_stamp is not None
-                and cmd.answers_stamp_ns is not None and cmd.answers_stamp_ns < trip_stamp):
-            self._reject(contract.VALVE_COMMANDS.name,
-                         "answers a sample from before the watchdog trip (stale)")
-            return
-        self.commands += 1
         if self.mode == "lockstep":
+            self.commands += 1
             if cmd.answers_stamp_ns is None:
                 self._reject(contract.VALVE_COMMANDS.name, "lockstep: no stamp label")
                 return
             self._cmd_by_stamp[cmd.answers_stamp_ns] = cmd.current_a
             self._advance()
             return
-        self.hold.command(cmd.current_a, now)
+        dropped = self.hold.command(cmd.current_a, now, cmd.answers_stamp_ns)
+        if dropped:
+            self._reject(contract.VALVE_COMMANDS.name, dropped)
+            return
+        self.commands += 1
         loop, stamp0 = self._loop, self._stamp0_ns
         if cmd.answers_stamp_ns is not None and loop is not None and stamp0 is not None:
             row, rest = divmod(cmd.answers_stamp_ns - stamp0, self.period_ns)
@@ -448,15 +461,15 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self._g_now = g
         out = self.plant.output(self.state)
         self.out = out
+        if self._stamp0_ns is None:  # before the first publish: commands answering it count
+            self._stamp0_ns = stamp - k * self.period_ns
+            self.hold.run_start_ns = self._stamp0_ns
         if self.active:
             self._publish_output(stamp, out)
         self._held_a = self.hold.latch(time.perf_counter_ns())
         if self.hold.tripped != self._tripped_reported:
             self._tripped_reported = self.hold.tripped
-            self._trip_stamp_ns = stamp if self.hold.tripped else None
             self._diag_due = True
-        if self._stamp0_ns is None:
-            self._stamp0_ns = stamp - k * self.period_ns
         self._log_row(k, stamp, g, self._held_a, out, time.perf_counter_ns() - deadline_ns)
         if self.samples_done >= self.n_samples:
             self._done = True
@@ -585,7 +598,7 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             elif self.hold.tripped:
                 status.level = DiagnosticStatus.ERROR
                 status.message = (f"watchdog: no valve commands for > "
-                                  f"{self.timeout_periods:g} periods, current ramped to zero")
+                                  f"{self.timeout_s:g} s, current ramped to zero")
             if new_bad and status.level == DiagnosticStatus.OK:
                 status.level = DiagnosticStatus.WARN
                 status.message = (f"{new_bad} invalid messages dropped "

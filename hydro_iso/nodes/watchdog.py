@@ -7,7 +7,11 @@
   the commands plus an offset that starts at (safe state - first command) and decays with time
   constant ``ramp_s`` / 5 (10 ms), so resumption is bumpless whatever the controller's first
   command after the gap is, while the output follows the commands' dynamics at once (a rate
-  limit could not follow a 20 Hz command of 15 mA).  With
+  limit could not follow a 20 Hz command of 15 mA).  The first command after the start (0 A)
+  and after a deactivation is approached the same way.  Labelled commands are taken newest
+  first: one answering a sample older than the newest taken (a duplicate, out of order) or
+  from before this run's first sample (it answers another plant process) is dropped; a late
+  one that is the newest is taken.  With
   ``enabled = False`` (lifecycle state not ACTIVE) the output ramps to zero the same way and
   commands are ignored.
 * :class:`FeedbackSupervisor` (controller): notices missing or interrupted feedback.
@@ -24,6 +28,18 @@ from dataclasses import dataclass, field
 DIAG_PERIOD_S = 1.0
 DIAG_MIN_SPACING_S = 0.5
 
+#: Watchdog defaults (the plant's ``watchdog_timeout_s`` and ``watchdog_ramp_s``), from the
+#: physics (README, "Faults, bad input and safe state"; :mod:`hydro_iso.testing.hold_bound`):
+#: a held full-scale current moves the stroke by at most 9 um (nonlinear plant; 12.7 um
+#: linear) quasi-statically and 24 um (37 um) at the peak of a full reversal, against end
+#: stops at +-100 um, and gets there within 3 ms, so no timeout could prevent it and none
+#: needs to: the timeout only has to tell a dead controller from a late one (scheduler gaps
+#: of 7-40 ms seen on this machine) -> 0.1 s.  The ramp spans 7 periods of the 142 Hz
+#: machine mode (and 60 valve time constants), so it leaves <= 2 / (w_m T) = 4.5 % of the
+#: stroke change as residual oscillation.
+WATCHDOG_TIMEOUT_S = 0.1
+WATCHDOG_RAMP_S = 0.05
+
 
 @dataclass
 class CommandHold:
@@ -31,13 +47,15 @@ class CommandHold:
 
     Args:
         period_ns: sample period [ns].
-        timeout_periods: commands older than this many periods trip the watchdog.
+        timeout_periods: commands older than this many periods trip the watchdog (the plant
+            node sets it from ``watchdog_timeout_s``: 0.1 s, i.e. 100 periods at 1 kHz; see
+            the README, "Faults, bad input and safe state", for why).
         ramp_s: time to ramp a full-scale current to zero [s].
         full_scale_a: valve full-scale current [A]; commands are clamped to +-full scale.
     """
 
     period_ns: int
-    timeout_periods: float = 2.0
+    timeout_periods: float = 100.0
     ramp_s: float = 0.05
     full_scale_a: float = 0.02
     newest_a: float = 0.0
@@ -47,6 +65,11 @@ class CommandHold:
     trips: int = 0
     enabled: bool = True
     clamped: int = 0
+    #: stamp [ns] of the first sample of this run (labelled commands answering an earlier
+    #: sample answer another plant process: dropped); None = no sample yet
+    run_start_ns: int | None = None
+    #: the stamp label of the newest command taken (None: none yet, or unlabelled)
+    answers_ns: int | None = None
     #: steady-clock time of the latest trip and the latched current then [A]
     tripped_at_ns: int | None = None
     current_at_trip_a: float = 0.0
@@ -54,22 +77,38 @@ class CommandHold:
     trip_after_command_ns: int = 0
     #: steady-clock time the output reached zero after the latest trip (None: not yet)
     safe_at_ns: int | None = None
-    #: steady-clock time of the latest resumption and the current step it made [A]
+    #: steady-clock time of the latest resumption from the safe state (after a trip, a
+    #: deactivation or at the start) and the current step it made [A]
     resumed_at_ns: int | None = None
     resume_step_a: float = 0.0
+    resumptions: int = 0
     _last_latch_ns: int | None = None
     _offset_a: float = 0.0
+    #: the output is (coming from) the safe state: the next fresh command resumes bumplessly
+    _from_safe: bool = True
 
-    def command(self, current_a: float, received_ns: int) -> None:
-        """A new command arrived at ``received_ns`` (steady clock); ignored while disabled."""
+    def command(self, current_a: float, received_ns: int, answers_ns: int | None = None
+                ) -> str:
+        """A new command arrived at ``received_ns`` (steady clock), answering the sample
+        stamped ``answers_ns`` (None: unlabelled).  Returns '' if it is taken (or ignored
+        because the hold is disabled), else why it was dropped: it answers a sample from
+        before this run, or it is not newer than the command already taken (a duplicate or
+        out of order).  A late command that is the newest is taken."""
         if not self.enabled:
-            return
+            return ""
+        if answers_ns is not None:
+            if self.run_start_ns is None or answers_ns < self.run_start_ns:
+                return "answers a sample from before this plant's first sample"
+            if self.answers_ns is not None and answers_ns <= self.answers_ns:
+                return "not newer than the command already taken (duplicate or out of order)"
+            self.answers_ns = answers_ns
         lim = self.full_scale_a
         if abs(current_a) > lim:
             self.clamped += 1
             current_a = lim if current_a > 0 else -lim
         self.newest_a = current_a
         self.received_ns = received_ns
+        return ""
 
     def disable(self) -> None:
         """Force the safe state: ramp to zero, ignore commands until :meth:`enable`."""
@@ -81,6 +120,7 @@ class CommandHold:
         samples there is nothing to ramp with; a driver writes 0 A to its DAC here)."""
         self.disable()
         self.output_a = 0.0
+        self._from_safe = True
 
     def enable(self) -> None:
         """Accept commands again (the output stays zero until the first one arrives)."""
@@ -97,8 +137,10 @@ class CommandHold:
             stale = now_ns - self.received_ns > self.timeout_periods * self.period_ns
             if not stale:
                 before = self.output_a
-                if self.tripped:  # resumption: start from the safe state, never jump
+                if self._from_safe:  # resumption: start from the safe state, never jump
+                    self._from_safe = False
                     self.resumed_at_ns = now_ns
+                    self.resumptions += 1
                     self._offset_a = before - self.newest_a
                 self.tripped = False
                 # bumpless transfer: the offset between the held output and the commands
@@ -119,9 +161,13 @@ class CommandHold:
                 self.trip_after_command_ns = now_ns - self.received_ns
                 self.current_at_trip_a = self.output_a
                 self.safe_at_ns = None
+        self._from_safe = True
         step = self.full_scale_a * (elapsed_ns * 1e-9) / self.ramp_s
         out = self.output_a
-        self.output_a = max(out - step, 0.0) if out > 0.0 else min(out + step, 0.0)
+        if abs(out) <= step * (1.0 + 1e-9):  # no rounding residue left to ramp away
+            self.output_a = 0.0
+        else:
+            self.output_a = out - step if out > 0.0 else out + step
         if self.output_a == 0.0 and self.safe_at_ns is None and self.tripped_at_ns is not None:
             self.safe_at_ns = now_ns
         return self.output_a

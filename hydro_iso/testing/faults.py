@@ -30,12 +30,22 @@ from hydro_iso import contract
 from hydro_iso.config import config_dir
 from hydro_iso.nodes import convert, processes
 from hydro_iso.nodes.spin import REALTIME_TRANSPORTS, TRANSPORTS_ENV
+from hydro_iso.nodes.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
 
 PERIOD_MS = 1.0
 FULL_SCALE_A = 0.02
-RAMP_S = 0.05
-DEADLINE_PERIODS = 2.0
-RT_PRIORITY = 10  # as hydro-iso run: SCHED_FIFO keeps e2e latency below the watchdog's 2 ms
+RAMP_S = WATCHDOG_RAMP_S  # the plant's defaults (watchdog_timeout_s, watchdog_ramp_s)
+TIMEOUT_S = WATCHDOG_TIMEOUT_S
+RT_PRIORITY = 10  # as hydro-iso run
+#: restart scenarios: judged over the first commands after the restart, and the isolation
+#: (1 - RMS machine / RMS passive machine, same logged ground) over a 1 s window starting
+#: RECOVERY_S after the restarted node's first command, against a reference window
+RESTART_COMMANDS = 300
+MAX_SATURATED_FRACTION = 0.05
+RECOVERY_S = 0.5
+ISOLATION_WINDOW_S = 1.0
+ISOLATION_TOLERANCE_PCT = 5.0  # points below the reference window (as issue 9's acceptance)
+RESTART_TIMEOUT_S = 30.0  # a restarted node's imports alone took 10-20 s at load 15
 
 
 def _trip_after(obs: Observation, since_ns: int, until_ns: int | None = None
@@ -254,6 +264,83 @@ def _check(failures: list[str], ok: bool, text: str) -> None:
         failures.append(text)
 
 
+def _saturated_fraction(commands: list[float]) -> float:
+    """Share of ``commands`` [A] at the valve's full scale (the controller's output limit)."""
+    if not commands:
+        return math.nan
+    return sum(abs(c) >= FULL_SCALE_A * (1 - 1e-9) for c in commands) / len(commands)
+
+
+def _wall_ns(monotonic_ns: int) -> int:
+    """The wall-clock time (the samples' stamps) of a CLOCK_MONOTONIC instant (same host)."""
+    return monotonic_ns + time.time_ns() - time.monotonic_ns()
+
+
+def _passive_machine_m(log: dict[str, Any], kind: str) -> Any:
+    """The machine motion [m] the passive mount (valve at 0 A) would have had on the ground
+    the plant logged, from rest at its first sample: the reference for isolation."""
+    import numpy as np
+
+    from hydro_iso.config import load_settings
+    from hydro_iso.core.loop import make_plant
+    from hydro_iso.core.plant import GroundSample
+
+    settings = load_settings()
+    plant = make_plant(kind, settings.plant, 1e-3 * PERIOD_MS,  # type: ignore[arg-type]
+                       round(settings.loop.substeps))
+    gx, gv, ga = (log[c].tolist() for c in ("ground_m", "ground_velocity_m_s",
+                                             "ground_accel_m_s2"))
+    ground = [GroundSample(*g) for g in zip(gx, gv, ga, strict=True)]
+    out = np.empty(len(ground))
+    if not ground:
+        return out
+    state = plant.initial_state(ground[0])
+    out[0] = plant.output(state).x_machine_m
+    for k in range(1, len(ground)):
+        state = plant.step(state, 0.0, ground[k - 1], ground[k])
+        out[k] = plant.output(state).x_machine_m
+    return out
+
+
+def _isolation_pct(work: Path, windows_wall_ns: list[tuple[int, int]]) -> list[float]:
+    """Isolation [%] over each window (wall-clock stamps) of the plant's log: 100 (1 - RMS
+    machine / RMS passive machine), means removed, as :func:`hydro_iso.core.loop.summarize`
+    but on a window; NaN for a window with fewer than 100 samples."""
+    import numpy as np
+
+    from hydro_iso.nodes.runlog import load_log
+
+    log, meta = load_log(work / "plant.npz")
+    passive = _passive_machine_m(log, str(meta.get("plant", "linear")))
+    stamps, machine = log["stamp_ns"], log["machine_m"]
+    out = []
+    for a, b in windows_wall_ns:
+        w = (stamps >= a) & (stamps < b)
+        if w.sum() < 100:
+            out.append(math.nan)
+            continue
+        rc, ru = float(np.std(machine[w])), float(np.std(passive[w]))
+        out.append(100.0 * (1.0 - rc / ru) if ru > 0 else math.nan)
+    return out
+
+
+def _judge_restart(f: list[str], m: dict[str, float], what: str) -> None:
+    """The restart acceptance: at most 5 % of the first 300 commands at full scale, and the
+    isolation RECOVERY_S after the first command within ISOLATION_TOLERANCE_PCT of the
+    reference window's."""
+    frac = m["saturated_fraction_first_300"]
+    _check(f, m["commands_after_restart"] >= RESTART_COMMANDS,
+           f"only {m['commands_after_restart']:.0f} commands after the {what} restart")
+    _check(f, frac <= MAX_SATURATED_FRACTION,
+           f"{100 * frac:.1f} % of the first {RESTART_COMMANDS} commands after the {what} "
+           f"restart at full scale (limit {100 * MAX_SATURATED_FRACTION:g} %)")
+    after, ref = m["isolation_after_restart_pct"], m["isolation_reference_pct"]
+    _check(f, after >= ref - ISOLATION_TOLERANCE_PCT,
+           f"isolation {after:.1f} % over [{RECOVERY_S:g}, {RECOVERY_S + ISOLATION_WINDOW_S:g}]"
+           f" s after the {what} restart, {ref:.1f} % in the reference window (tolerance "
+           f"{ISOLATION_TOLERANCE_PCT:g} points)")
+
+
 def controller_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
                      stall_s: float = 1.0) -> ScenarioResult:
     """SIGSTOP the controller, SIGCONT it ``stall_s`` later."""
@@ -284,32 +371,36 @@ def controller_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
         "current_step_at_resumption_a": step,
         "last_command_before_a": before[-1] if before else math.nan,
         "commands_after_resumption": float(len(after)),
+        "saturated_fraction_first_300_after": _saturated_fraction(
+            [c for _, c in after[:RESTART_COMMANDS]]),
         "watchdog_trips_total": _num(diag, "watchdog_trips"),
     }
     f: list[str] = []
-    limit_ms = (DEADLINE_PERIODS + 1) * PERIOD_MS
+    limit_ms = 1e3 * TIMEOUT_S + PERIOD_MS
     _check(f, m["detect_after_last_command_ms"] <= limit_ms + 0.5,
            f"detection {m['detect_after_last_command_ms']:.2f} ms after the last command "
-           f"(limit {limit_ms:g} ms: {DEADLINE_PERIODS:g} periods + the sample grid)")
+           f"(limit {limit_ms:g} ms: the {1e3 * TIMEOUT_S:g} ms timeout + the sample grid)")
     ramp_ms = 1e3 * RAMP_S * abs(m["current_at_detection_a"]) / FULL_SCALE_A + 2 * PERIOD_MS
     _check(f, m["safe_state_after_sigstop_ms"] - m["detect_after_sigstop_ms"] <= ramp_ms,
            f"ramp to 0 A took longer than {ramp_ms:.1f} ms")
+    _check(f, m["safe_state_after_sigstop_ms"] <= 1e3 * (TIMEOUT_S + RAMP_S) + 2 * PERIOD_MS,
+           f"0 A {m['safe_state_after_sigstop_ms']:.1f} ms after SIGSTOP (limit timeout + "
+           "ramp + 2 periods)")
     _check(f, not math.isnan(m["diagnostics_error_after_sigstop_ms"]),
            "no ERROR on /diagnostics from the plant")
     _check(f, m["commands_after_resumption"] > 500, "the loop did not resume")
-    # a fresh PID's first output (k_i T e on the stroke error) is 1-3 mA here; a stale or
-    # wound-up controller would resume at its pre-stall output (up to full scale)
+    # resumption starts from the safe state (0 A): the first latched current is one step of
+    # the decaying offset (ramp_s / 5) towards the controller's command, <= 10 % of it
     _check(f, abs(m["current_step_at_resumption_a"]) <= 0.25 * FULL_SCALE_A,
            f"current step {m['current_step_at_resumption_a']:.4g} A at resumption "
-           "(controller not re-initialised?)")
+           "(not approached from the safe state?)")
     _check(f, all(c == 0 for c in codes.values()), f"exit codes {codes}")
     return ScenarioResult(
         "controller_stall", f"SIGSTOP controller at t={t_fault_s:g} s, SIGCONT at "
         f"t={t_fault_s + stall_s:g} s",
-        f"plant trips within {DEADLINE_PERIODS:g} periods (+1 grid), ramps to 0 A at "
-        "full scale per 50 ms, ERROR on /diagnostics, resumes with the fresh PID's output "
-        "(<= 5 mA)", m,
-        tuple(f))
+        f"plant trips {1e3 * TIMEOUT_S:g} ms after the last command (+1 grid), ramps to 0 A at "
+        f"full scale per {1e3 * RAMP_S:g} ms, ERROR on /diagnostics, resumes from 0 A "
+        "(<= 5 mA step)", m, tuple(f))
 
 
 def controller_killed(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioResult:
@@ -319,37 +410,108 @@ def controller_killed(work: Path, domain_id: int, t_fault_s: float = 1.0) -> Sce
         t_kill = time.monotonic_ns()
         loop.procs["controller"].popen.kill()
         # the plant reports at 1 Hz plus at most every 0.5 s on a change: wait (bounded) for a
-        # report that shows the valve at 0 A rather than reading whatever came last
+        # report that shows the valve at 0 A after the trip rather than reading whatever
+        # came last
         deadline = time.monotonic() + 3.0
         time.sleep(1.0)
-        diag = loop.obs.latest("plant")
-        while _num(diag, "valve_current_a") != 0.0 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        while time.monotonic() < deadline:
             diag = loop.obs.latest("plant")
+            if (_num(diag, "valve_current_a") == 0.0
+                    and int(diag.get("watchdog_safe_at_ns", "0") or 0) > t_kill):
+                break
+            time.sleep(0.05)
+        diag = loop.obs.latest("plant")
         trip = _trip_after(loop.obs, t_kill)
         with loop.obs.lock:
-            feedback_after = sum(1 for t in loop.obs.feedback if t > t_kill + 200_000_000)
+            feedback_after = sum(1 for t in loop.obs.feedback
+                                 if t > t_kill + round(2e9 * (TIMEOUT_S + RAMP_S)))
+            last_fb = loop.obs.feedback[-1] if loop.obs.feedback else 0
         t_error = loop.obs.first_level("plant", 2, t_kill)
         loop.close()
+    window_s = (last_fb - t_kill) / 1e9 - 2 * (TIMEOUT_S + RAMP_S)
     m = {
         "detect_after_last_command_ms": trip.get("after_command_ns", math.nan) / 1e6,
+        "detect_after_kill_ms": (trip.get("tripped_at_ns", math.nan) - t_kill) / 1e6,
         "safe_state_after_kill_ms": (trip.get("safe_at_ns", math.nan) - t_kill) / 1e6,
         "current_at_detection_a": trip.get("current_a", math.nan),
         "valve_current_now_a": _num(diag, "valve_current_a"),
         "diagnostics_error_after_kill_ms": _ms(t_error, t_kill),
-        "feedback_samples_in_last_0.8_s": float(feedback_after),
+        "feedback_rate_after_safe_state_hz": feedback_after / window_s if window_s > 0.3
+        else math.nan,
     }
     f: list[str] = []
-    _check(f, m["detect_after_last_command_ms"] <= (DEADLINE_PERIODS + 1) * PERIOD_MS + 0.5,
-           "late detection")
+    limit_ms = 1e3 * TIMEOUT_S + PERIOD_MS + 0.5
+    _check(f, m["detect_after_last_command_ms"] <= limit_ms,
+           f"detection {m['detect_after_last_command_ms']:.2f} ms after the last command "
+           f"(limit {limit_ms:g} ms)")
     _check(f, m["valve_current_now_a"] == 0.0, "valve current not zero")
-    _check(f, m["safe_state_after_kill_ms"] <= 1e3 * RAMP_S + 5 * PERIOD_MS,
-           "safe state not reached within the ramp time")
+    _check(f, m["safe_state_after_kill_ms"] <= 1e3 * (TIMEOUT_S + RAMP_S) + 5 * PERIOD_MS,
+           f"0 A {m['safe_state_after_kill_ms']:.1f} ms after the kill (limit timeout + ramp "
+           "+ 5 periods)")
     _check(f, not math.isnan(m["diagnostics_error_after_kill_ms"]), "no ERROR diagnostics")
-    _check(f, feedback_after > 500, "the plant stopped reporting")
+    _check(f, m["feedback_rate_after_safe_state_hz"] >= 500,
+           f"the plant stopped reporting ({m['feedback_rate_after_safe_state_hz']:.0f} Hz)")
     return ScenarioResult("controller_killed", f"SIGKILL controller at t={t_fault_s:g} s",
-                          "valve at 0 A within 2 periods + ramp, ERROR, feedback continues",
-                          m, tuple(f))
+                          f"valve at 0 A within the {1e3 * TIMEOUT_S:g} ms timeout + "
+                          f"{1e3 * RAMP_S:g} ms ramp, ERROR, feedback continues", m, tuple(f))
+
+
+def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 2.5,
+                         restart_after_s: float = 0.5, after_s: float = 2.0
+                         ) -> ScenarioResult:
+    """SIGKILL the controller at ``t_fault_s`` (after the start-up transient), start a new
+    controller process ``restart_after_s`` later while plant and ground emulator run on."""
+    with running_loop(work, domain_id) as loop:
+        time.sleep(t_fault_s)
+        t_kill = time.monotonic_ns()
+        loop.procs["controller"].popen.kill()
+        loop.procs["controller"].popen.wait()
+        time.sleep(restart_after_s)
+        t_restart = time.monotonic_ns()
+        loop.start("controller")
+        deadline = time.monotonic() + RESTART_TIMEOUT_S
+        first: int | None = None
+        while time.monotonic() < deadline:
+            with loop.obs.lock:
+                after = [(t, c) for t, c in loop.obs.commands if t > t_restart]
+            if after and first is None:
+                first = after[0][0]
+            if first is not None and time.monotonic_ns() > first + round(
+                    1e9 * max(after_s, RECOVERY_S + ISOLATION_WINDOW_S) + 1e8):
+                break
+            time.sleep(0.05)
+        trip = _trip_after(loop.obs, t_kill)
+        with loop.obs.lock:
+            before = [c for t, c in loop.obs.commands if t < t_kill][-RESTART_COMMANDS:]
+        codes = loop.close()
+    t_first = first or 0
+    wall_kill, wall_first = _wall_ns(t_kill), _wall_ns(t_first)
+    s1 = round(1e9 * ISOLATION_WINDOW_S)
+    w0 = wall_first + round(1e9 * RECOVERY_S)
+    iso_ref, iso_after = _isolation_pct(work, [(wall_kill - s1, wall_kill), (w0, w0 + s1)])
+    m = {
+        "safe_state_after_kill_ms": (trip.get("safe_at_ns", math.nan) - t_kill) / 1e6,
+        "first_command_after_start_ms": _ms(first, t_restart),
+        "first_command_after_restart_a": after[0][1] if after else math.nan,
+        "commands_after_restart": float(len(after)),
+        "saturated_fraction_300_before_kill": _saturated_fraction(before),
+        "saturated_fraction_first_300": _saturated_fraction(
+            [c for _, c in after[:RESTART_COMMANDS]]),
+        "isolation_reference_pct": iso_ref,
+        "isolation_after_restart_pct": iso_after,
+    }
+    f: list[str] = []
+    _check(f, m["safe_state_after_kill_ms"] <= 1e3 * (TIMEOUT_S + RAMP_S) + 5 * PERIOD_MS,
+           "the valve was not at 0 A within timeout + ramp after the kill")
+    _judge_restart(f, m, "controller")
+    _check(f, all(c == 0 for c in codes.values()), f"exit codes {codes}")
+    return ScenarioResult(
+        "controller_restarted", f"SIGKILL controller at t={t_fault_s:g} s, a new controller "
+        f"process {restart_after_s:g} s later (plant and ground emulator run on)",
+        f"<= {100 * MAX_SATURATED_FRACTION:g} % of its first {RESTART_COMMANDS} commands at "
+        f"full scale; isolation over [{RECOVERY_S:g}, {RECOVERY_S + ISOLATION_WINDOW_S:g}] s "
+        f"after its first command within {ISOLATION_TOLERANCE_PCT:g} points of the "
+        f"{ISOLATION_WINDOW_S:g} s before the kill", m, tuple(f))
 
 
 def _controller_rows(loop: Loop, since: int) -> list[tuple[int, int, dict[str, str]]]:
@@ -438,55 +600,73 @@ def ground_frozen(work: Path, domain_id: int, t_fault_s: float = 1.0,
 
 
 def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
-                 restart_after_s: float = 1.0) -> ScenarioResult:
-    """SIGKILL the plant; start a new one ``restart_after_s`` later."""
+                 restart_after_s: float = 1.0, after_s: float = 3.2) -> ScenarioResult:
+    """SIGKILL the plant; start a new one ``restart_after_s`` later.  Its isolation after the
+    restart is judged against a later window of the same plant process (the killed one's log
+    is lost): [2.2, 3.2] s after its first sample, past any start-up transient."""
     with running_loop(work, domain_id) as loop:
         time.sleep(t_fault_s)
         t_kill = time.monotonic_ns()
         with loop.obs.lock:
-            before = [c for _, c in loop.obs.commands][-300:]
+            before = [c for _, c in loop.obs.commands][-RESTART_COMMANDS:]
         loop.procs["plant"].popen.kill()
+        loop.procs["plant"].popen.wait()
         time.sleep(restart_after_s)
         lost = any(v.get("feedback_lost") == "True"
                    for _, _, v in loop.obs.diag("controller", t_kill))
         t_restart = time.monotonic_ns()
         loop.start("plant")
-        deadline = time.monotonic() + 15.0
+        deadline = time.monotonic() + RESTART_TIMEOUT_S
+        first_fb: int | None = None
         while time.monotonic() < deadline:
             with loop.obs.lock:
                 after = [(t, c) for t, c in loop.obs.commands if t > t_restart]
-            if len(after) > 300:
+                first_fb = next((t for t in loop.obs.feedback if t > t_restart), None)
+            if first_fb is not None and time.monotonic_ns() > first_fb + round(
+                    1e9 * after_s + 1e8):
                 break
-            time.sleep(0.1)
+            time.sleep(0.05)
         rows = _controller_rows(loop, t_kill)
+        plant_diag = loop.obs.latest("plant")
         codes = loop.close()
     t_err = next((t for t, lvl, v in rows if lvl >= 2), None)
     samples_during = {v.get("samples") for t, lvl, v in rows
                       if t_kill + 200_000_000 < t < t_restart}
+    t_first = after[0][0] if after else 0
+    w0 = _wall_ns(t_first) + round(1e9 * RECOVERY_S)
+    s1 = round(1e9 * ISOLATION_WINDOW_S)
+    ref0 = _wall_ns(first_fb or 0) + round(1e9 * (after_s - ISOLATION_WINDOW_S))
+    iso_after, iso_ref = _isolation_pct(work, [(w0, w0 + s1), (ref0, ref0 + s1)])
     m = {
         "controller_error_after_kill_ms": _ms(t_err, t_kill),
         "feedback_lost_reported": float(lost),
         "controller_sample_counts_while_dead": float(len(samples_during)),
+        "first_feedback_after_start_ms": _ms(first_fb, t_restart),
         "first_command_after_restart_a": after[0][1] if after else math.nan,
-        "saturated_fraction_300_before_kill": (sum(abs(c) >= FULL_SCALE_A for c in before)
-                                               / max(len(before), 1)),
-        "saturated_fraction_300_after_restart": (
-            sum(abs(c) >= FULL_SCALE_A for _, c in after[:300]) / max(len(after[:300]), 1)),
+        "saturated_fraction_300_before_kill": _saturated_fraction(before),
+        "saturated_fraction_first_300": _saturated_fraction(
+            [c for _, c in after[:RESTART_COMMANDS]]),
         "commands_after_restart": float(len(after)),
+        "plant_dropped_commands": _num(plant_diag, f"bad_messages{contract.VALVE_COMMANDS.name}")
+        if f"bad_messages{contract.VALVE_COMMANDS.name}" in plant_diag else 0.0,
+        "isolation_after_restart_pct": iso_after,
+        "isolation_reference_pct": iso_ref,
     }
     f: list[str] = []
     _check(f, not math.isnan(m["controller_error_after_kill_ms"]), "no ERROR from controller")
     _check(f, m["feedback_lost_reported"] == 1.0, "feedback loss not reported")
-    _check(f, m["controller_sample_counts_while_dead"] <= 1, "the PID ran without feedback")
     # the PID runs only on feedback samples: an unchanged sample count while the plant is dead
-    # proves it did not integrate (and it is reset on the restart); the saturation figures
-    # are reported, not judged (the right command after a restart may well be saturated)
-    _check(f, len(after) > 300, "the loop did not resume with the new plant")
+    # proves it did not integrate
+    _check(f, m["controller_sample_counts_while_dead"] <= 1, "the PID ran without feedback")
+    _judge_restart(f, m, "plant")
     _check(f, codes.get("controller") == 0, f"exit codes {codes}")
-    return ScenarioResult("plant_killed", f"SIGKILL plant at t={t_fault_s:g} s, new plant "
-                          f"{restart_after_s:g} s later",
-                          "controller reports ERROR, PID frozen/reset (no wind-up), resumes "
-                          "with the new plant", m, tuple(f))
+    return ScenarioResult(
+        "plant_killed", f"SIGKILL plant at t={t_fault_s:g} s, new plant {restart_after_s:g} s "
+        "later", "controller reports ERROR, PID frozen (no wind-up); the new plant starts at "
+        f"0 A; <= {100 * MAX_SATURATED_FRACTION:g} % of the first {RESTART_COMMANDS} commands "
+        f"at full scale; isolation over [{RECOVERY_S:g}, {RECOVERY_S + ISOLATION_WINDOW_S:g}]"
+        f" s after the first command within {ISOLATION_TOLERANCE_PCT:g} points of "
+        f"[{after_s - ISOLATION_WINDOW_S:g}, {after_s:g}] s", m, tuple(f))
 
 
 def bad_messages(work: Path, domain_id: int, t_fault_s: float = 1.0,
@@ -763,6 +943,7 @@ def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioRes
 SCENARIOS: dict[str, Callable[[Path, int], ScenarioResult]] = {
     "controller_stall": controller_stall,
     "controller_killed": controller_killed,
+    "controller_restarted": controller_restarted,
     "ground_stall": ground_stall,
     "ground_frozen": ground_frozen,
     "plant_killed": plant_killed,

@@ -41,7 +41,7 @@ def test_transitions_over_the_lifecycle_services(ros_context: Any) -> None:
     plant = PlantNode(context=ros_context, parameter_overrides=[
         Parameter("autostart", value=False), Parameter("ground_input", value="none"),
         Parameter("start_timeout_s", value=0.0),
-        Parameter("deadline_periods", value=1e5)])  # single commands hold (no watchdog trip)
+        Parameter("watchdog_timeout_s", value=100.0)])  # single commands hold (no trip)
     client_node = Node("lifecycle_client", context=ros_context)
     ex = EventsExecutor(context=ros_context)
     ex.add_node(plant)

@@ -20,13 +20,14 @@ def assert_ok(result: faults.ScenarioResult) -> None:
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="judges trip detection within periods and the ramp in ms of a realtime "
                           "loop")
-def test_controller_stall_trips_within_two_periods_and_resumes_bumplessly(
+def test_controller_stall_trips_after_the_timeout_and_resumes_bumplessly(
         tmp_path: Path, domain_id: int) -> None:
     r = faults.controller_stall(tmp_path, domain_id, stall_s=0.8)
     assert_ok(r)
     m = r.measured
-    assert m["detect_after_last_command_ms"] <= 3.5
-    assert m["safe_state_after_sigstop_ms"] <= 60.0
+    timeout_ms = 1e3 * faults.TIMEOUT_S
+    assert timeout_ms <= m["detect_after_last_command_ms"] <= timeout_ms + 1.5
+    assert m["safe_state_after_sigstop_ms"] <= 1e3 * (faults.TIMEOUT_S + faults.RAMP_S) + 2.0
     assert abs(m["current_step_at_resumption_a"]) <= 0.005
 
 
@@ -71,7 +72,7 @@ def test_bad_messages_are_dropped_and_the_loop_runs_on(tmp_path: Path, domain_id
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="judges the loss in seconds and the plant rate of a realtime loop")
 def test_recorder_killed_loses_at_most_one_flush_interval(tmp_path: Path) -> None:
-    r = faults.recorder_killed(tmp_path, 216)  # domains 200-219: the recorder tests' range
+    r = faults.recorder_killed(tmp_path, 230)  # 230-231: this module's own (recorder) domains
     assert_ok(r)
     assert r.measured["lost_s_max"] <= faults.FLUSH_INTERVAL_S + faults.LOSS_MARGIN_S
     assert r.measured["sequence_gaps"] == 0
@@ -81,7 +82,7 @@ def test_recorder_killed_loses_at_most_one_flush_interval(tmp_path: Path) -> Non
                    reason="judges the time to stop and the plant rate of a realtime loop")
 def test_disk_full_stops_the_recorder_and_the_loop_runs_on(tmp_path: Path) -> None:
     try:
-        r = faults.disk_full(tmp_path, 217)
+        r = faults.disk_full(tmp_path, 231)
     except RuntimeError as err:
         if "cannot mount" in str(err):
             pytest.skip(str(err))

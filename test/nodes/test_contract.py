@@ -39,7 +39,8 @@ class StandInDriver(Node):
         super().__init__("actuator_driver", **kwargs)
         self.sign, self.tau_s, self.dt_s = sign, tau_s, 1.0 / rate_hz
         period = round(1e9 / rate_hz)
-        self.hold = CommandHold(period, timeout_periods=2.0 if safe_stop else 1e12)
+        # the plant's default watchdog timeout (0.1 s); 2 periods trips on scheduler gaps
+        self.hold = CommandHold(period, timeout_periods=0.1 * rate_hz if safe_stop else 1e12)
         self.x = 0.0
         self.commands = 0
         self._offset = wall_offset_ns()

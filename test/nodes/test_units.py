@@ -1,4 +1,5 @@
-"""Pure parts of the node layer: the command hold / watchdog, message conversion, deadlines."""
+"""Pure parts of the node layer: message conversion, deadlines, the controller's supervisors
+(the plant's command hold / watchdog: test/faults/test_command_hold.py)."""
 
 from __future__ import annotations
 
@@ -10,32 +11,8 @@ import pytest
 from hydro_iso.core.plant import GroundSample
 from hydro_iso.nodes import convert
 from hydro_iso.nodes.timing import DeadlineLoop
-from hydro_iso.nodes.watchdog import CommandHold
 
 MS = 1_000_000
-
-
-def test_hold_ramps_to_zero_after_two_missed_periods_and_recovers() -> None:
-    hold = CommandHold(MS, timeout_periods=2.0, ramp_s=0.05, full_scale_a=0.02)
-    assert hold.latch(0) == 0.0  # nothing received yet
-    hold.command(0.01, 0)
-    assert [hold.latch(k * MS) for k in range(3)] == [0.01, 0.01, 0.01]
-    ramp = [hold.latch(k * MS) for k in range(3, 30)]
-    step = 0.02 * 1e-3 / 0.05  # full scale per ramp_s, per 1 ms sample
-    np.testing.assert_allclose(ramp[:25], 0.01 - step * np.arange(1, 26), atol=1e-15)
-    assert ramp[-1] == 0.0 and hold.tripped and hold.trips == 1
-    # resumption is bumpless: the offset from the safe state decays with tau = ramp_s / 5
-    follow = []
-    for k in range(30, 45):
-        hold.command(-0.005, k * MS)
-        follow.append(hold.latch(k * MS))
-    tau_ms = 0.2 * 50.0
-    expected = -0.005 + 0.005 * np.exp(-np.arange(1, 16) / tau_ms)
-    assert not hold.tripped
-    np.testing.assert_allclose(follow, expected, rtol=1e-9)
-    assert hold.resume_step_a == pytest.approx(expected[0])
-    hold.command(0.003, 45 * MS)
-    assert hold.latch(45 * MS) == pytest.approx(0.003 + (follow[-1] + 0.005) * np.exp(-0.1))
 
 
 def test_command_roundtrip_carries_the_feedback_stamp() -> None:
@@ -77,29 +54,6 @@ def test_deadline_loop_keeps_absolute_deadlines() -> None:
     np.testing.assert_array_equal(np.diff(starts), MS)  # no drift, no skipped sample
     assert loop.stats.overruns >= 1
     assert abs(loop.stats.snapshot().rate_hz - 1000.0) < 50.0
-
-
-def test_hold_ramp_follows_the_clock_and_stops_at_zero_when_the_loop_stops() -> None:
-    from hydro_iso.nodes.watchdog import CommandHold
-
-    hold = CommandHold(MS, timeout_periods=2.0, ramp_s=0.05, full_scale_a=0.02)
-    hold.latch(0)
-    hold.command(0.02, 0)
-    hold.latch(1 * MS)
-    assert hold.latch(2 * MS) == 0.02 and not hold.tripped  # 2 periods old: not stale yet
-    assert hold.latch(12 * MS) == pytest.approx(0.02 - 0.02 * 10e-3 / 0.05)  # 10 ms late
-    assert hold.tripped and hold.trip_after_command_ns == 12 * MS
-    hold.command(0.5, 14 * MS)  # over range: clamped to 0.02, approached from 0.016
-    before = 0.02 - 0.02 * 10e-3 / 0.05
-    first = 0.02 + (before - 0.02) * np.exp(-2.0 / 10.0)
-    assert hold.latch(14 * MS) == pytest.approx(first)
-    assert hold.clamped == 1 and hold.resume_step_a == pytest.approx(first - before)
-    hold.command(0.5, 120 * MS)
-    assert hold.latch(120 * MS) == pytest.approx(0.02, abs=1e-6)  # converged
-    hold.force_zero()
-    assert hold.output_a == 0.0
-    hold.command(0.01, 15 * MS)
-    assert hold.latch(15 * MS) == 0.0  # disabled: ignored
 
 
 def test_feedback_and_ground_supervisors() -> None:
