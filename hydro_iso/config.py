@@ -334,16 +334,19 @@ def _component(comp: Any, i: int, where: str, nyquist_hz: float) -> dict[str, An
     missing = sorted(required - set(comp))
     if missing:
         raise ConfigError(f"{w} ({kind}): missing key {missing[0]!r}")
-    f_hi = nyquist_hz
-    band = f"below the Nyquist frequency {nyquist_hz:g} Hz" if math.isfinite(nyquist_hz) else ""
+    def below_nyquist(key: str, f: float) -> float:
+        if f >= nyquist_hz:
+            raise ConfigError(f"{w}: {key} = {f:g} Hz is not below the Nyquist frequency "
+                              f"{nyquist_hz:g} Hz of the {2 * nyquist_hz:g} Hz sample rate")
+        return f
+
     out: dict[str, Any] = {"type": kind}
     for key in sorted(set(comp) - {"type"}):
         v = comp[key]
         if key in ("amplitude_m", "max_amplitude_m"):
             out[key] = number(v, key, w, lo=0.0, hi=MAX_AMPLITUDE_M, unit="m")
         elif key in ("frequency_hz", "f0_hz", "f1_hz"):
-            out[key] = number(v, key, w, lo=0.0, hi=f_hi, lo_open=True, hi_open=True,
-                              unit="Hz" + (f", {band}" if band else ""))
+            out[key] = below_nyquist(key, number(v, key, w, lo=0.0, lo_open=True, unit="Hz"))
         elif key == "phase_rad":
             out[key] = number(v, key, w, unit="rad")
         elif key in ("sweep_s", "duration_s"):
@@ -356,9 +359,9 @@ def _component(comp: Any, i: int, where: str, nyquist_hz: float) -> dict[str, An
         elif key == "band_hz":
             if not isinstance(v, list) or len(v) != 2:
                 raise ConfigError(f"{w}: band_hz = {v!r} is not a pair [low_hz, high_hz]")
-            lo = number(v[0], "band_hz[0]", w, lo=0.0, hi=f_hi, hi_open=True, unit="Hz")
-            hi = number(v[1], "band_hz[1]", w, lo=0.0, hi=f_hi, lo_open=True, hi_open=True,
-                        unit="Hz" + (f", {band}" if band else ""))
+            lo = number(v[0], "band_hz[0]", w, lo=0.0, unit="Hz")
+            hi = below_nyquist("band_hz[1]", number(v[1], "band_hz[1]", w, lo=0.0,
+                                                    lo_open=True, unit="Hz"))
             if not lo < hi:
                 raise ConfigError(f"{w}: band_hz = [{lo:g}, {hi:g}] Hz is empty (low < high)")
             out[key] = [lo, hi]
@@ -392,7 +395,7 @@ def load_case(name: str, duration_s: float | None = None, rate_hz: float | None 
     file_dur = number(data.get("duration_s", 3.0), "duration_s", where, lo=0.0,
                       hi=MAX_DURATION_S, lo_open=True, unit="s")
     if duration_s is not None:
-        dur = number(duration_s, "--duration", where, lo=0.0, hi=MAX_DURATION_S,
+        dur = number(duration_s, "--duration", "", lo=0.0, hi=MAX_DURATION_S,
                      lo_open=True, unit="s")
     else:
         dur = file_dur
@@ -412,7 +415,8 @@ def load_case(name: str, duration_s: float | None = None, rate_hz: float | None 
     nyquist = 0.5 * rate_hz if rate_hz is not None else math.inf
     clean = [_component(c, i, where, nyquist) for i, c in enumerate(comps)]
     if rate_hz is not None:
-        check_samples(dur, rate_hz, where, bytes_per_sample)
+        check_samples(dur, rate_hz, "--duration" if duration_s is not None else where,
+                      bytes_per_sample)
     try:
         motion = from_dict({"name": path.stem, **data, "ramp_s": ramp, "components": clean},
                            duration_s=dur)

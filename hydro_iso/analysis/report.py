@@ -9,6 +9,7 @@ use the whole record (a saturation during the transient counts).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -139,6 +140,10 @@ def signal_timing(signals: Signals) -> dict[str, TimingStats]:
     return out
 
 
+MIN_NPERSEG = 8
+"""Shortest Welch segment accepted (samples): below it there is no spectrum to read."""
+
+
 def analyze_signals(
     signals: Signals,
     limits: Limits = DEFAULT_LIMITS,
@@ -169,12 +174,24 @@ def analyze_signals(
     al = align(signals)
     duration = float(al.t_s[-1])
     t_start = 0.5 * duration if t_start_s is None else float(t_start_s)
+    if not math.isfinite(t_start) or t_start < 0.0:
+        raise SeriesError(f"steady-state start {t_start:g} s must be finite and >= 0")
     window = al.t_s >= t_start
-    if int(np.count_nonzero(window)) < 16:
+    n_window = int(np.count_nonzero(window))
+    if n_window < 16:
         raise SeriesError(
             f"steady-state window t >= {t_start:g} s holds fewer than 16 samples "
             f"(record is {duration:g} s long)"
         )
+    nyquist = 0.5 * al.fs_hz
+    for f in freqs_hz:
+        if not (math.isfinite(f) and 0.0 < f < nyquist):
+            raise SeriesError(
+                f"transmissibility frequency {f:g} Hz must be above 0 and below the Nyquist "
+                f"frequency {nyquist:g} Hz of this {al.fs_hz:g} Hz record")
+    if nperseg is not None and not MIN_NPERSEG <= nperseg <= n_window:
+        raise SeriesError(f"Welch segment length nperseg = {nperseg} must be {MIN_NPERSEG} to "
+                          f"{n_window} (the samples of the steady-state window)")
     if uncontrolled_m is not None:
         ref = np.asarray(uncontrolled_m, dtype=np.float64)
         iso = isolation(al.machine_m, ref, al.t_s, t_start, reference="uncontrolled")
@@ -183,7 +200,7 @@ def analyze_signals(
     est = estimate_transmissibility(
         al.ground_m[window], al.machine_m[window], al.fs_hz, nperseg=nperseg,
     )
-    points = est.at([f for f in freqs_hz if f <= est.freq_hz[-1]])
+    points = est.at(list(freqs_hz))
     stroke = signals.actuator.position_m if signals.actuator is not None else al.stroke_m
     current = signals.valve_current_a.value if signals.valve_current_a is not None else None
     p_load = None

@@ -9,6 +9,7 @@ they are int nanoseconds or float seconds as the field name says.
 from __future__ import annotations
 
 import argparse
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,10 +79,29 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def record_config(args: argparse.Namespace) -> RecorderConfig:
-    """Build a :class:`RecorderConfig` from parsed :func:`add_record_arguments` options."""
-    for expr in (args.regex, args.exclude):
+    """Build a :class:`RecorderConfig` from parsed :func:`add_record_arguments` options.
+
+    Raises:
+        ValueError: a bad regular expression, topic name or number (one line, named).
+    """
+    for flag, expr in (("--regex", args.regex), ("--exclude", args.exclude)):
         if expr:
-            re.compile(expr)
+            try:
+                re.compile(expr)
+            except re.error as err:
+                raise ValueError(f"{flag} {expr!r} is not a regular expression: {err}") \
+                    from None
+    for topic in args.topics:
+        check_topic_name(topic, "--topics")
+    for flag, value in (("--flush-interval", args.flush_interval),
+                        ("--max-bag-duration", args.max_bag_duration)):
+        _finite(value, flag)
+    if not args.flush_interval > 0:
+        raise ValueError(f"--flush-interval = {args.flush_interval:g} s must be > 0")
+    if args.max_bag_duration < 0 or args.max_bag_size < 0:
+        raise ValueError("--max-bag-size and --max-bag-duration must be >= 0 (0: never split)")
+    if args.depth < 1:
+        raise ValueError(f"--depth = {args.depth} must be >= 1")
     return RecorderConfig(
         bag_dir=args.bag_dir,
         topics=tuple(args.topics),
@@ -129,6 +149,10 @@ class PlayerConfig:
     delay_s: float = 0.0
 
     def __post_init__(self) -> None:
+        for flag, value in (("--rate", self.rate), ("--clock-hz", self.clock_hz),
+                            ("--start-offset", self.start_offset_s),
+                            ("--duration", self.duration_s), ("--delay", self.delay_s)):
+            _finite(value, flag)
         if not self.rate > 0:
             raise ValueError("--rate must be > 0")
         if not self.clock_hz > 0:
@@ -137,11 +161,65 @@ class PlayerConfig:
             raise ValueError("--start-offset, --duration and --delay must be >= 0")
 
 
+_TOKEN = re.compile(r"^(~|[A-Za-z_][A-Za-z0-9_]*|\{[A-Za-z_][A-Za-z0-9_]*\})$")
+
+
+def topic_name_problem(name: str) -> str | None:
+    """Why ``name`` is not a valid ROS 2 topic name (rcl_validate_topic_name), or None.
+
+    Rules: not empty; only alphanumerics, ``_``, ``/``, ``~``, ``{}``; no ``//`` or ``__``;
+    no trailing ``/``; a token does not start with a digit; ``~`` only first.
+    """
+    if not name:
+        return "is empty"
+    bad = sorted({c for c in name if not (c.isascii() and (c.isalnum() or c in "_/~{}"))})
+    if bad:
+        return f"has characters {''.join(bad)!r} (allowed: letters, digits, _ / ~ {{}})"
+    if name.endswith("/") and name != "/":
+        return "ends with '/'"
+    if name == "/":
+        return "is only '/'"
+    if "//" in name:
+        return "has '//'"
+    if "__" in name:
+        return "has '__'"
+    if "~" in name[1:]:
+        return "has '~' other than as its first character"
+    for token in (t for t in name.split("/") if t):
+        if not _TOKEN.match(token):
+            return f"has the token {token!r} (a token starts with a letter or '_')"
+    return None
+
+
+def check_topic_name(name: str, what: str) -> str:
+    """``name``, or ValueError saying why it is not a topic name."""
+    problem = topic_name_problem(name)
+    if problem:
+        raise ValueError(f"{what} {name!r} is not a valid ROS 2 topic name: it {problem}")
+    return name
+
+
+REMAP_FORMS = "FROM=TO (or --remap=FROM:=TO)"
+"""The ``--remap`` forms that survive ROS argument parsing: as a word of its own, FROM:=TO is
+taken by rcl for a (deprecated) remap rule of the whole process and removed from argv."""
+
+
 def _remap(text: str) -> tuple[str, str]:
     src, sep, dst = text.partition(":=")
+    if not sep:
+        src, sep, dst = text.partition("=")
     if not sep or not src or not dst:
-        raise argparse.ArgumentTypeError(f"remap must be FROM:=TO, got {text!r}")
+        raise argparse.ArgumentTypeError(f"remap must be {REMAP_FORMS}, got {text!r}")
+    try:
+        check_topic_name(dst, "--remap target")
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
     return src, dst
+
+
+def _finite(value: float, flag: str) -> None:
+    if not math.isfinite(value):
+        raise ValueError(f"{flag} = {value} is not finite")
 
 
 def add_play_arguments(parser: argparse.ArgumentParser) -> None:
@@ -151,8 +229,8 @@ def add_play_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--loop", action="store_true", help="play again and again")
     parser.add_argument("--topics", nargs="+", default=[], metavar="TOPIC",
                         help="play only these topics (default: all)")
-    parser.add_argument("--remap", action="append", default=[], type=_remap, metavar="A:=B",
-                        help="publish bag topic A as B (repeatable)")
+    parser.add_argument("--remap", action="append", default=[], type=_remap, metavar="A=B",
+                        help="publish bag topic A as B (repeatable; also --remap=A:=B)")
     parser.add_argument("--clock", action="store_true",
                         help="publish /clock with the playback time (for use_sim_time nodes)")
     parser.add_argument("--clock-hz", type=float, default=100.0,

@@ -10,6 +10,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 # subcommand name -> module under hydro_iso.cli (one line each; keep sorted by workflow).
 COMMANDS: dict[str, str] = {
@@ -25,13 +26,24 @@ COMMANDS: dict[str, str] = {
     "analyze": "analyze",
     "plot": "plot",
     "faults": "faults",
+    "identify": "identify",
+    "tune": "tune",
+    "envelope": "envelope",
 }
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line on stderr and exit code 2 (the usage text is
+    for ``--help``, not for every mistake)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The argument parser; with ``only``, just that subcommand's module is imported (so a
     broken or heavy module never slows down or breaks the others)."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="hydro-iso",
         description="Electro-hydraulic active vibration isolator: simulation, ROS 2 loop, bags.",
     )

@@ -110,8 +110,21 @@ def run(args: argparse.Namespace) -> int:
     from hydro_iso.analysis.series import SeriesError
     from hydro_iso.analysis.usage import Limits
     from hydro_iso.bag.signals import SignalsError, load_signals
+    from hydro_iso.cli.common import one_line
+    from hydro_iso.config import ConfigError, number
 
     try:
+        for flag, value, unit in (("--stroke-limit", args.stroke_limit, "m"),
+                                  ("--current-limit", args.current_limit, "A"),
+                                  ("--supply-pressure", args.supply_pressure, "Pa")):
+            number(value, flag, "", lo=0.0, lo_open=True, unit=unit)
+        if args.t_start is not None:
+            number(args.t_start, "--t-start", "", lo=0.0, unit="s")
+        for f in args.freqs:
+            number(f, "--freqs", "", lo=0.0, lo_open=True, unit="Hz")
+        if args.nperseg is not None and args.nperseg < 8:
+            raise ConfigError(f"--nperseg {args.nperseg}: a Welch segment needs at least 8 "
+                              "samples")
         signals = load_signals(args.bag)
         analysis = analyze_signals(
             signals,
@@ -119,10 +132,10 @@ def run(args: argparse.Namespace) -> int:
                    supply_pressure_pa=args.supply_pressure),
             t_start_s=args.t_start, freqs_hz=args.freqs, nperseg=args.nperseg,
         )
-    except (SignalsError, SeriesError) as err:
+    except (SignalsError, SeriesError, ConfigError) as err:
         if args.json:
-            print(json.dumps({"error": str(err)}))
-        print(f"hydro-iso analyze: {err}", file=sys.stderr)
+            print(json.dumps({"error": one_line(err)}))
+        print(f"hydro-iso analyze: {one_line(err)}", file=sys.stderr)
         return 2
     if args.json:
         print(json.dumps(json_safe(analysis.to_json()), allow_nan=False))

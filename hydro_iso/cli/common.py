@@ -70,8 +70,9 @@ def json_safe(obj: object) -> object:
     return obj
 
 
-def print_json(obj: object) -> None:
-    print(json.dumps(json_safe(obj), allow_nan=False))
+def print_json(obj: object, indent: int | None = None) -> None:
+    """Strict JSON (no NaN/Infinity: missing figures are null) on stdout."""
+    print(json.dumps(json_safe(obj), allow_nan=False, indent=indent))
 
 
 def fmt(value: object) -> str:
@@ -211,3 +212,33 @@ def check_run_arguments(args: argparse.Namespace) -> None:
         raise ConfigError(f"--ground-bag {args.ground_bag}: no such file or folder")
     load_case(args.case, args.duration, rate, bytes_per_sample=RUN_BYTES_PER_SAMPLE)
     load_controller(args.controller, rate)
+
+
+def recording_report(bag_dir: Path) -> dict[str, Any]:
+    """What a run's recording holds and lost: messages and topics on disk, messages the
+    recorder counted as dropped (sequence gaps), or the reason the bag cannot be read."""
+    from hydro_iso.bag.errors import BagError
+    from hydro_iso.bag.reader import BagReader
+
+    try:
+        with BagReader(bag_dir) as bag:
+            dropped = (bag.metadata.custom_data.get("hydro_iso.dropped_messages")
+                       if bag.metadata is not None else None)
+            return {"bag": str(bag_dir), "messages": bag.message_count,
+                    "topics": len(bag.topics),
+                    "dropped_messages": int(dropped) if dropped is not None else None,
+                    "finalised": bag.metadata is not None, "error": None}
+    except (BagError, OSError, ValueError) as err:
+        return {"bag": str(bag_dir), "messages": None, "topics": None,
+                "dropped_messages": None, "finalised": False, "error": one_line(err)}
+
+
+def format_recording(rec: dict[str, Any]) -> str:
+    """One summary line for :func:`recording_report`."""
+    if rec["error"] is not None:
+        return f"  recording  NOT readable: {rec['error']}"
+    dropped = rec["dropped_messages"]
+    lost = ("dropped count unknown (no metadata.yaml: run hydro-iso bag recover)"
+            if dropped is None else f"{dropped} dropped")
+    return f"  recording  {rec['messages']} messages on {rec['topics']} topics, {lost} -> " \
+           f"{rec['bag']}"

@@ -45,17 +45,22 @@ def run(args: argparse.Namespace) -> int:
     from hydro_iso.analysis.series import SeriesError, align, time_s
     from hydro_iso.analysis.spectra import vc_curve_table
     from hydro_iso.bag.signals import SignalsError, load_signals
+    from hydro_iso.cli.common import check_output_dir, one_line
+    from hydro_iso.config import ConfigError, number
 
     bag = Path(args.bag)
     out = Path(args.out) if args.out else bag.parent / f"{bag.stem}_plots"
     try:
+        check_output_dir(out, "--out")
+        if args.t_start is not None:
+            number(args.t_start, "--t-start", "", lo=0.0, unit="s")
         signals = load_signals(bag)
         al = align(signals)
         analysis = analyze_signals(signals, t_start_s=args.t_start)
-    except (SignalsError, SeriesError) as err:
+    except (SignalsError, SeriesError, ConfigError) as err:
         if args.json:
-            print(json.dumps({"error": str(err)}))
-        print(f"hydro-iso plot: {err}", file=sys.stderr)
+            print(json.dumps({"error": one_line(err)}))
+        print(f"hydro-iso plot: {one_line(err)}", file=sys.stderr)
         return 2
     name = bag.stem
     files = [

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from hydro_iso.bag.options import add_record_arguments, record_config
 
@@ -14,10 +15,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hydro_iso.cli.common import check_new_dir, one_line
+    from hydro_iso.config import ConfigError
+
     try:
         config = record_config(args)
-    except (ValueError, OSError) as err:  # bad regex, bad option value
-        print(f"hydro-iso record: {err}")
+        check_new_dir(config.bag_dir, "DIR")
+    except (ValueError, OSError, ConfigError) as err:  # bad regex, option value, target
+        print(f"hydro-iso record: {one_line(err)}", file=sys.stderr)
         return 2
     from hydro_iso.nodes.recorder import run as run_recorder
 
