@@ -10,8 +10,8 @@ the stated behaviour.  Exit code 1 if a scenario fails.
 from __future__ import annotations
 
 import argparse
-import json
 import math
+import sys
 import tempfile
 from pathlib import Path
 
@@ -41,11 +41,11 @@ def run(args: argparse.Namespace) -> int:
     unknown = [n for n in names if n not in SCENARIOS]
     if unknown:
         print(f"hydro-iso faults: unknown scenario(s) {', '.join(unknown)}; known: "
-              f"{', '.join(SCENARIOS)}")
+              f"{', '.join(SCENARIOS)}", file=sys.stderr)
         return 2
     if args.domain_count < 0 or not 0 <= args.domain_id <= 232 - max(args.domain_count, 1):
         print(f"hydro-iso faults: --domain-id {args.domain_id} / --domain-count "
-              f"{args.domain_count}: ROS domain ids must stay within 0-232")
+              f"{args.domain_count}: ROS domain ids must stay within 0-232", file=sys.stderr)
         return 2
     count = args.domain_count or len(names)
     work = args.work_dir or Path(tempfile.mkdtemp(prefix="hydro-iso-faults-"))
@@ -57,8 +57,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"hydro-iso faults: {name}: {err}")
             return 1
     if args.json:
-        print(json.dumps({"work_dir": str(work), "scenarios": [r.to_json() for r in results],
-                          "ok": all(r.ok for r in results)}, indent=1))
+        from hydro_iso.cli.common import print_json  # strict JSON: NaN figures -> null
+
+        print_json({"work_dir": str(work), "scenarios": [r.to_json() for r in results],
+                    "ok": all(r.ok for r in results)}, indent=1)
     else:
         for r in results:
             print(f"== {r.name}: {'PASS' if r.ok else 'FAIL'}")
