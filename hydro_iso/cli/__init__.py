@@ -26,8 +26,6 @@ COMMANDS: dict[str, str] = {
     "analyze": "analyze",
     "plot": "plot",
     "faults": "faults",
-    "identify": "identify",
-    "tune": "tune",
     "envelope": "envelope",
 }
 
