@@ -26,7 +26,6 @@ COMMANDS: dict[str, str] = {
     "analyze": "analyze",
     "plot": "plot",
     "faults": "faults",
-    "envelope": "envelope",
 }
 
 
