@@ -592,7 +592,12 @@ def run(args: argparse.Namespace) -> int:
         os.environ.get(DOMAIN_ENV, str(DEFAULT_DOMAIN)))
     res = run_bench(args.quick, domain, args.only,
                     log=lambda m: print(m, file=sys.stderr, flush=True))
-    print(json.dumps(res, indent=2) if args.json else format_results(res))
+    if args.json:
+        from hydro_iso.cli.common import print_json  # strict JSON: NaN figures -> null
+
+        print_json(res, indent=2)
+    else:
+        print(format_results(res))
     failed = [k for k, v in res.items() if isinstance(v, dict) and v.get("error")]
     return 1 if failed else 0
 

@@ -314,6 +314,12 @@ class RecorderNode(Node):
         try:
             msg_type = import_message_type(type_name)
         except ImportError as err:
+            if name in self.config.topics:  # asked for by name: an error, not a skip (H6)
+                self.error = (f"requested topic {name} cannot be recorded: type {type_name} "
+                              f"is not installed ({err}); recording stopped")
+                self.get_logger().error(self.error)
+                self._stop.set()
+                return
             self.get_logger().warning(f"not recording {name}: type {type_name} ({err})")
             self._skipped.add(name)
             return
