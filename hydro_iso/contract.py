@@ -54,6 +54,14 @@ DIAGNOSTICS = Topic(
     "loop rate, period jitter, overruns, saturations, health",
 )
 
+RECORDER_PROGRESS = Topic(
+    "/recorder/progress", "rosgraph_msgs/msg/Clock", "recorder",
+    "lockstep only: the newest /clock value whose messages the recorder has taken and written "
+    "(the plant keeps within a window of it, so a lagging recorder loses nothing)",
+)
+"""Flow control between the recorder and a lockstep plant; not a loop topic, so not in
+:data:`ALL_TOPICS` (the recorder does not record it)."""
+
 ALL_TOPICS: tuple[Topic, ...] = (
     GROUND_IMU, JOINT_STATES, VALVE_COMMANDS, PRESSURE_A, PRESSURE_B, SIM_GROUND, SIM_MACHINE,
     DIAGNOSTICS,

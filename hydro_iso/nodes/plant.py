@@ -98,6 +98,12 @@ from hydro_iso.nodes.watchdog import (
 )
 
 ACK_TIMEOUT_S = 3.0  # at exit: longest wait for lagging reliable readers (e.g. a recorder)
+# lockstep with a recorder (its /recorder/progress): steps allowed ahead of the newest /clock it
+# has written.  8 messages per step, so 50 steps stay below Fast DDS's shared-memory port
+# (512 messages) and far below the writers' history (qos.LOCKSTEP_DEPTH = 1000); at ~2500
+# steps/s it is 20 ms, ten of the recorder's 2 ms polls.
+RECORDER_WINDOW_STEPS = 50
+RECORDER_STALL_S = 5.0  # no progress this long while paced: warn and stop pacing
 
 
 class PlantNode(InputGuard, SchemaLifecycleNode):
@@ -294,6 +300,16 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self._entities = [self._js_pub, self._pa_pub, self._pb_pub, self._machine_pub,
                           self._clock_pub, self._cmd_sub, self._ground_sub, self._start_timer]
         self._ground_newest_stamp: int | None = None
+        # lockstep: flow control with a recorder (contract.RECORDER_PROGRESS)
+        self._recorded_ns = -self.period_ns  # newest /clock the recorder has written
+        self._recorder_paced = False  # a progress publisher is matched (checked in _supervise)
+        self._recorder_waiting_since: float | None = None
+        self._recorder_stalled = False
+        if lockstep:
+            self._progress_sub = self.create_subscription(
+                Clock, contract.RECORDER_PROGRESS.name, self._on_recorder_progress,
+                qos.command_qos(), raw=True)
+            self._entities.append(self._progress_sub)
 
     def _stop_loop(self) -> None:
         if self._loop is not None:
@@ -489,6 +505,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                 self._report_lockstep()
                 continue
             k = self.k
+            if self._recorder_behind(k + 1):
+                return  # resumed by _on_recorder_progress
             g1 = self._ground_at(sample_stamp_ns(k + 1, rate))
             if g1 is None:
                 return
@@ -509,6 +527,48 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                 return
             self._report_lockstep()
 
+    def _on_recorder_progress(self, msg: bytes | Clock) -> None:
+        try:
+            self._recorded_ns = (wire.clock_ns(msg) if isinstance(msg, bytes)
+                                 else convert.from_time(msg.clock))
+        except convert.ConversionError as err:
+            self._reject(contract.RECORDER_PROGRESS.name, str(err))
+            return
+        self._recorder_waiting_since = None
+        self._advance()
+
+    def _recorder_behind(self, k: int) -> bool:
+        """Lockstep: True while step ``k`` is more than the window ahead of the recorder."""
+        if not self._recorder_paced or self._recorder_stalled:
+            return False
+        ahead = sample_stamp_ns(k, self.rate_hz) - self._recorded_ns
+        if ahead <= RECORDER_WINDOW_STEPS * self.period_ns:
+            return False
+        if self._recorder_waiting_since is None:
+            self._recorder_waiting_since = time.monotonic()
+        return True
+
+    def _check_recorder(self) -> None:
+        """Timer (lockstep): pace to a recorder while one publishes its progress; give up
+        pacing (and say so) if it stops progressing for RECORDER_STALL_S."""
+        paced = self._progress_sub.get_publisher_count() > 0
+        resume = False
+        if paced != self._recorder_paced:
+            self._recorder_paced = paced
+            self._recorder_waiting_since = None
+            resume = not paced
+            self.get_logger().info("lockstep: paced by the recorder's progress" if paced
+                                   else "lockstep: no recorder progress, not paced")
+        since = self._recorder_waiting_since
+        if since is not None and not self._recorder_stalled \
+                and time.monotonic() - since > RECORDER_STALL_S:
+            self._recorder_stalled = resume = True
+            self.get_logger().warning(
+                f"lockstep: the recorder made no progress for {RECORDER_STALL_S:g} s; "
+                "continuing unpaced (it may lose messages)")
+        if resume:
+            self._advance()
+
     def _ground_at(self, stamp_ns: int) -> GroundSample | None:
         if self.ground_input == "none":
             return GROUND_AT_REST
@@ -517,8 +577,10 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
     def _report_lockstep(self) -> None:
         assert self._clock_pub is not None
         self.out = self.plant.output(self.state)
-        self._publish_output(sample_stamp_ns(self.k, self.rate_hz), self.out)
+        # /clock first: the ground sample it asks for is the next step's critical path (the
+        # command answering this sample is needed one step later); 4 publishes earlier
         self._clock_pub.publish(wire.clock_bytes(sample_stamp_ns(self.k + 1, self.rate_hz)))
+        self._publish_output(sample_stamp_ns(self.k, self.rate_hz), self.out)
 
     # -- results ------------------------------------------------------------------------------
 
@@ -610,6 +672,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
     def _supervise(self) -> None:
         """Timer: diagnostics at 1 Hz, and at once (at most 2 Hz) when the watchdog, the
         lifecycle state or the bad-message count changes."""
+        if self.mode == "lockstep" and self._entities:
+            self._check_recorder()
         since = time.monotonic() - self._diag_last
         if since >= DIAG_PERIOD_S or (self._diag_due and since >= DIAG_MIN_SPACING_S):
             self._diag_due = False

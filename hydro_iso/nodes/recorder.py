@@ -14,6 +14,13 @@ The subscriptions are in a callback group that executors honouring callback grou
 execute; an executor that ignores them (EventsExecutor) still hands its messages to the take
 thread through a queue, so nothing is lost if the node is composed with other nodes.
 
+Lockstep flow control: after each round of takes the recorder publishes on
+``/recorder/progress`` (``rosgraph_msgs/msg/Clock``, RELIABLE, KEEP_LAST 1) the newest ``/clock``
+value it has taken and written.  A lockstep plant that sees this publisher keeps its steps within
+a window of it, so a recorder that falls behind (starved of CPU by SCHED_FIFO loop nodes, say)
+slows the loop instead of losing messages: without it the plant's writers overran their
+KEEP_LAST 1000 history and the recorder lost 13 000 of 24 000 messages in a 3 s run.
+
 Dropped messages are counted from gaps in the publication sequence numbers of topics with a
 single publisher (DDS does not report KEEP_LAST overwrites).
 
@@ -54,12 +61,15 @@ from rclpy.qos import (
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
+from rosgraph_msgs.msg import Clock
 
+from hydro_iso import contract
 from hydro_iso.bag.errors import BagError
 from hydro_iso.bag.metadata import BagMetadata
 from hydro_iso.bag.options import RecorderConfig, add_record_arguments, record_config
 from hydro_iso.bag.qos import Qos, adapt_request
 from hydro_iso.bag.writer import BagStorageError, BagWriter, TopicSpec, WriteFailure
+from hydro_iso.nodes import wire
 
 try:
     from rclpy._rclpy_pybind11 import RCLError
@@ -67,6 +77,7 @@ except ImportError:  # pragma: no cover - other rclpy builds
     RCLError = RuntimeError
 
 _INFINITE_NS = 2**63 - 1
+CLOCK_TOPIC = "/clock"
 
 
 @dataclass(frozen=True)
@@ -160,7 +171,14 @@ class RecorderNode(Node):
         self._writer = BagWriter(config.bag_dir, config.writer)
         self._group = _NotByExecutors()
         self._recorded: dict[str, _Recorded] = {}
-        self._skipped: set[str] = set()
+        self._skipped: set[str] = {contract.RECORDER_PROGRESS.name}  # our own flow control
+        # lockstep flow control: the newest /clock written, told to the plant (see the module doc)
+        self._progress_pub = self.create_publisher(
+            Clock, contract.RECORDER_PROGRESS.name,
+            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE))
+        self._clock_written: bytes | None = None
         self._from_executor: deque[tuple[int, bytes, int]] = deque()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="recorder-take", daemon=True)
@@ -269,11 +287,15 @@ class RecorderNode(Node):
         """Take and write every queued message of every subscription; returns the count."""
         writer = self._writer
         taken = self._drain_executor_queue()
+        clock: bytes | None = None
         for rec in list(self._recorded.values()):
             handle, msg_type, tid = rec.sub.handle, rec.msg_type, rec.topic_id
+            is_clock = rec.name == CLOCK_TOPIC
             with handle:
                 while (got := handle.take_message(msg_type, True)) is not None:
                     data, info = got
+                    if is_clock:
+                        clock = data
                     rx = info["received_timestamp"] or time.time_ns()
                     seq = info["publication_sequence_number"] or 0
                     writer.write(tid, data, rx, info["source_timestamp"] or rx, seq)
@@ -282,7 +304,20 @@ class RecorderNode(Node):
                             rec.dropped += seq - rec.last_seq - 1
                         rec.last_seq = seq
                     taken += 1
+        if clock is not None and clock != self._clock_written:
+            self._report_progress(clock)
         return taken
+
+    def _report_progress(self, clock: bytes) -> None:
+        """Tell a lockstep plant which /clock value is on its way to disk: every message
+        taken so far is written (the writer buffers and flushes; a crash loses at most the
+        flush interval, as for any recording)."""
+        try:
+            stamp_ns = wire.clock_ns(clock)
+        except wire.WireError:
+            return  # not our plant's clock: nothing to report
+        self._clock_written = clock
+        self._progress_pub.publish(wire.clock_bytes(stamp_ns))
 
     def _drain_executor_queue(self) -> int:
         n = 0
