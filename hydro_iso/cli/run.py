@@ -17,7 +17,6 @@ the run failed).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import shutil
@@ -362,14 +361,25 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hydro_iso.cli.common import (
+        check_run_arguments,
+        format_recording,
+        print_json,
+        recording_report,
+    )
+
     opts = options_from_args(args)
     try:
+        check_run_arguments(args)  # every argument, before any process starts
         out = run_closed_loop(opts)
     except (ConfigError, ParameterError) as err:
-        print(f"hydro-iso run: {err}", file=sys.stderr)
+        print(f"hydro-iso run: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
+    rec = recording_report(opts.record) if opts.record is not None else None
     if args.json:
-        print(json.dumps(out.to_json(), indent=2))
+        print_json({**out.to_json(), "recording": rec}, indent=2)
     else:
         print(format_outcome(out, opts))
+        if rec is not None:
+            print(format_recording(rec))
     return 0 if out.error is None and out.summary is not None else 1
