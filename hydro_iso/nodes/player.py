@@ -20,6 +20,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from types import FrameType
 from typing import Any
 
 import rclpy
@@ -120,6 +121,11 @@ class PlayerNode(Node):
         self._stop = threading.Event()
         self.published = 0
 
+    @property
+    def topics(self) -> dict[str, str]:
+        """Played bag topic -> published topic name."""
+        return {name: pub.topic_name for name, pub in self._bag_pubs.items()}
+
     def subscriptions_matched(self) -> bool:
         """True when every played topic has at least one subscriber."""
         return all(p.get_subscription_count() > 0 for p in self._bag_pubs.values())
@@ -204,52 +210,92 @@ def _print_progress(p: PlaybackProgress) -> None:
     sys.stderr.flush()
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def run(config: PlayerConfig, ros_args: Sequence[str] | None = None) -> int:
-    """Play until the end or SIGINT/SIGTERM; returns a process exit code (0, or 2 for a bag
-    that cannot be played: a user error, as for argparse and the other subcommands).
+    """Play until the end or SIGINT/SIGTERM; returns a process exit code (0, also when stopped
+    by a signal, or 2 for a bag that cannot be played: a user error, as for argparse and the
+    other subcommands).
 
     A bag that cannot be opened is reported (one line on stderr) before ROS is initialised.
+    SIGINT and SIGTERM only set a flag (no exception in the middle of a publish); playback
+    ends within 50 ms and the node is destroyed before its context is shut down.
     """
     try:
         BagReader(config.bag).close()
     except BagError as err:
         print(f"hydro-iso play: {err}", file=sys.stderr)
         return 2
+    stop = threading.Event()
+    node: PlayerNode | None = None
+
+    def request_stop(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+        if node is not None:
+            node.stop()
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     context = Context()
-    rclpy.init(args=list(ros_args) if ros_args else None, context=context)
-    try:
-        node = PlayerNode(config, context=context)
-    except BagError as err:
-        print(f"hydro-iso play: {err}", file=sys.stderr)
-        context.try_shutdown()
-        return 2
-    previous = signal.signal(signal.SIGTERM, _interrupt)
     tty = sys.stderr.isatty()
+    published = 0
     try:
-        node.play(progress=_print_progress if tty else None)
+        rclpy.init(args=list(ros_args) if ros_args else None, context=context)
+        try:
+            node = PlayerNode(config, context=context)
+        except BagError as err:
+            print(f"hydro-iso play: {err}", file=sys.stderr)
+            return 2
+        if not stop.is_set():
+            node.get_logger().info(f"playing {config.bag} ({len(node.topics)} topics)")
+            node.play(progress=_print_progress if tty else None)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BagError as err:
         print(f"\nhydro-iso play: {err}" if tty else f"hydro-iso play: {err}", file=sys.stderr)
         return 2
     finally:
-        signal.signal(signal.SIGTERM, previous)
-        published = node.published
-        node.destroy_node()
+        if node is not None:
+            published = node.published
+            node.destroy_node()
         context.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if tty:
         sys.stderr.write("\n")
     print(f"published {published} messages from {config.bag}")
     return 0
 
 
+def protect_option_values(argv: Sequence[str], options: Sequence[str] = ("--remap",)
+                          ) -> list[str]:
+    """``OPTION A:=B`` (two words, outside ``--ros-args``) as the one word ``OPTION=A:=B``.
+
+    rcl takes any word of the form ``A:=B`` outside ``--ros-args`` for a (deprecated) remap
+    rule of its own, applies it to the whole process and removes it from the arguments the
+    program sees, so ``--remap /a:=/b`` would reach argparse as ``--remap`` without a value;
+    ``--remap=/a:=/b`` is not a remap rule for rcl.
+    """
+    out: list[str] = []
+    words = list(argv)
+    inside = False
+    i = 0
+    while i < len(words):
+        word = words[i]
+        if word == "--ros-args":
+            inside = True
+        elif word == "--" and inside:
+            inside = False
+        elif (not inside and word in options and i + 1 < len(words)
+              and ":=" in words[i + 1] and not words[i + 1].startswith("-")):
+            out.append(f"{word}={words[i + 1]}")
+            i += 2
+            continue
+        out.append(word)
+        i += 1
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``hydro_iso_player``: same options as ``hydro-iso play``."""
-    all_args = list(sys.argv if argv is None else argv)
+    all_args = protect_option_values(sys.argv if argv is None else argv)
     parser = argparse.ArgumentParser(prog="hydro_iso_player", description=__doc__.split("\n")[1])
     add_play_arguments(parser)
     args = parser.parse_args(remove_ros_args(all_args)[1:])

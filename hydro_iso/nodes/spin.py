@@ -332,7 +332,8 @@ def declare_rt_priority(node: Node, setup: ProcessSetup) -> None:
     else:
         value = int(node.declare_parameter(RT_PRIORITY_PARAM, setup.priority).value)
     problem = setup.problem
-    if value != setup.priority:
+    if value != setup.priority or (value > 0 and problem is None):
+        # also the threads started before (e.g. numpy's BLAS threads at import)
         problem = set_process_priority(value)
         setup = ProcessSetup(setup.role, value, problem, setup.transports)
     if problem is not None and value > 0:

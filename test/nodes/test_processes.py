@@ -10,6 +10,7 @@ import importlib
 import itertools
 import math
 import os
+import signal
 import subprocess
 import threading
 import time
@@ -201,3 +202,242 @@ def test_invalid_parameter_exits_with_the_schema_message(domain_id: int) -> None
                          env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)})
     assert res.returncode == 2
     assert "kp = -1 V/V is out of range; allowed [0, 1e+09] V/V" in res.stderr
+
+
+# -- options that do not collide with ROS arguments --------------------------------------------
+
+def test_remap_option_forms_survive_ros_argument_parsing() -> None:
+    """rcl takes a word ``A:=B`` outside ``--ros-args`` for a remap rule of its own and removes
+    it; the player joins ``--remap A:=B`` into one word first, and accepts ``A=B``."""
+    import argparse
+
+    from rclpy.utilities import remove_ros_args
+
+    from hydro_iso.bag.options import add_play_arguments, play_config
+    from hydro_iso.nodes.player import protect_option_values
+
+    parser = argparse.ArgumentParser()
+    add_play_arguments(parser)
+
+    def remaps(*words: str) -> dict[str, str]:
+        argv = protect_option_values(["player", *words])
+        return play_config(parser.parse_args(remove_ros_args(argv)[1:])).remaps
+
+    assert remaps("BAG", "--remap", "/a:=/b") == {"/a": "/b"}
+    assert remaps("BAG", "--remap=/a:=/b") == {"/a": "/b"}
+    assert remaps("BAG", "--remap", "/a=/b", "--remap", "/c:=/d") == {"/a": "/b", "/c": "/d"}
+    # ROS's own remap rules stay ROS's
+    assert remaps("BAG", "--ros-args", "-r", "/x:=/y", "--", "--remap", "/a=/b") == {"/a": "/b"}
+    assert protect_option_values(["p", "--ros-args", "--remap", "/x:=/y"]) == \
+        ["p", "--ros-args", "--remap", "/x:=/y"]
+    with pytest.raises(SystemExit):
+        parser.parse_args(["BAG", "--remap", "/a"])
+
+
+def test_remap_error_names_the_right_form() -> None:
+    res = subprocess.run([*processes.executable("hydro_iso_player"), "BAG", "--remap", "/a"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2
+    assert "remap must be FROM=TO (or --remap=FROM:=TO), got '/a'" in res.stderr, res.stderr
+
+
+# -- clean stops ---------------------------------------------------------------------------------
+
+STOP_ROUNDS = 6  # one loop per round (two at once on 2 cores: the SCHED_FIFO loops take both
+# cores and the second loop's start-up, the recorder and the player wait): 6 stops of each node
+STOP_PROBLEMS = ("Traceback", "FATAL", "Failed to publish log message",
+                 "terminate called", "Segmentation fault")
+
+
+def _string_bag(path: Path, seconds: float, rate_hz: float = 200.0) -> Path:
+    """A bag of std_msgs/String on /stop_test/chatter (for the player to play while stopped)."""
+    from hydro_iso.bag.writer import BagWriter, TopicSpec
+
+    with BagWriter(path) as w:
+        topic = w.add_topic(TopicSpec("/stop_test/chatter", "std_msgs/msg/String"))
+        t0 = time.time_ns()
+        for k in range(round(seconds * rate_hz)):
+            data = b"hello"
+            cdr = (b"\x00\x01\x00\x00" + (len(data) + 1).to_bytes(4, "little") + data + b"\x00")
+            t = t0 + round(k * 1e9 / rate_hz)
+            w.write(topic, cdr, t, t, k)
+    return path
+
+
+def _start_loop(work: Path, domain: int, bag: Path) -> dict[str, processes.NodeProcess]:
+    """The README's loop (recorder first, then ground emulator, controller, plant with the
+    config/ parameter files only) and a player, on ``domain``."""
+    from hydro_iso.config import config_dir
+
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("HYDRO_ISO_RT_PRIORITY", "FASTDDS_BUILTIN_TRANSPORTS")}
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               PYTHONUNBUFFERED="1")
+    cfg = config_dir()
+    params = ["--ros-args", "--params-file", str(cfg / "hydro_iso.yaml")]
+    argv = {
+        "recorder": [*processes.executable("hydro_iso_recorder"), str(work / "bag")],
+        "ground_emulator": [*processes.executable("hydro_iso_ground_emulator"), *params],
+        "controller": [*processes.executable("hydro_iso_controller"), *params,
+                       "--params-file", str(cfg / "controllers" / "tuned.yaml")],
+        "plant": [*processes.executable("hydro_iso_plant"), *params],
+        "player": [*processes.executable("hydro_iso_player"), str(bag), "--loop",
+                   "--remap", "/stop_test/chatter:=/stop_test/remapped"],
+    }
+    return {name: processes.start(name, words, work, env) for name, words in argv.items()}
+
+
+def _wait_for(procs: dict[str, processes.NodeProcess], name: str, text: str,
+              timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if text in procs[name].output(1_000_000):
+            return True
+        if not all(p.running() for p in procs.values()):
+            return False
+        time.sleep(0.05)
+    return False
+
+
+def test_sigint_and_sigterm_stop_every_node_cleanly(tmp_path: Path) -> None:
+    """The loop (recorder, ground emulator, controller, plant, as ``ros2 run`` starts them) and
+    a player, stopped at a random moment once every process is up and the plant's loop runs:
+    each process gets SIGINT or SIGTERM, in a random order 0-50 ms apart, while the traffic
+    flows.  Every stop: exit 0, the loop nodes' timing summary, no traceback, no FATAL, no
+    rosout error."""
+    import random
+
+    rng = random.Random(20261215)
+    bag = _string_bag(tmp_path / "chatter", 5.0)
+    problems: list[str] = []
+    stops: dict[str, int] = defaultdict(int)
+    signals: dict[str, int] = defaultdict(int)
+    t0 = time.monotonic()
+    for rnd in range(STOP_ROUNDS):
+        work = tmp_path / f"round{rnd}"
+        procs = _start_loop(work, next(_DOMAINS), bag)
+        try:
+            for name, text in (("plant", "loop started"), ("recorder", "recording /"),
+                               ("player", "playing "), ("controller", "process: "),
+                               ("ground_emulator", "process: ")):
+                assert _wait_for(procs, name, text, 40.0), \
+                    {n: p.output() for n, p in procs.items()}
+            time.sleep(rng.uniform(0.0, 0.5))
+            order = list(procs.items())
+            rng.shuffle(order)
+            for _, proc in order:
+                sig = rng.choice((signal.SIGINT, signal.SIGTERM))
+                signals[sig.name] += 1
+                proc.popen.send_signal(sig)
+                time.sleep(rng.uniform(0.0, 0.05))
+            for name, proc in order:
+                code = proc.wait(15.0)
+                text = proc.output(1_000_000)
+                found = [p for p in STOP_PROBLEMS if p in text]
+                if code != 0:
+                    found.append(f"exit {code}")
+                if name in ("plant", "controller", "ground_emulator") and "timing: " not in text:
+                    found.append("no timing summary")
+                if found:
+                    problems.append(f"{work.name} {name}: {found}\n{text[-1500:]}")
+                stops[name] += 1
+        finally:
+            for p in procs.values():
+                p.stop(int_timeout_s=1.0)
+    elapsed = time.monotonic() - t0
+    print(f"{dict(stops)} stops ({dict(signals)}) in {elapsed:.0f} s")
+    assert not problems, "\n".join(problems[:5])
+    assert all(n == STOP_ROUNDS for n in stops.values()), stops
+
+
+# -- start-up without an orchestrator ------------------------------------------------------------
+
+def test_the_transport_and_priority_are_chosen_before_rclpy_init(tmp_path: Path,
+                                                                monkeypatch: Any) -> None:
+    """The node process reads ``mode`` from its own command line (``-p`` wins over params
+    files, a node's section and ``/**`` count, ``__node`` renames) and picks UDPv4 for
+    realtime only; the environment's transport and priority win; a bad priority is refused."""
+    import yaml
+
+    from hydro_iso.nodes import spin
+
+    overlay = tmp_path / "p.yaml"
+    overlay.write_text(yaml.safe_dump({"plant": {"ros__parameters": {"mode": "lockstep"}}}))
+    both = tmp_path / "all.yaml"
+    both.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"mode": "lockstep"}}}))
+    ask = spin.requested_parameter
+    assert ask(["x", "--ros-args", "--params-file", str(overlay)], "plant", "mode") == "lockstep"
+    assert ask(["x", "--ros-args", "--params-file", str(overlay)], "controller", "mode") is None
+    assert ask(["x", "--ros-args", "--params-file", str(both)], "controller", "mode") == \
+        "lockstep"
+    assert ask(["x", "--ros-args", "--params-file", str(overlay), "-p", "mode:=realtime"],
+               "plant", "mode") == "realtime"
+    assert ask(["x", "--ros-args", "-p", "plant:mode:=lockstep"], "plant", "mode") == "lockstep"
+    assert ask(["x", "--ros-args", "-r", "__node:=p2", "-p", "p2:mode:=lockstep"], "plant",
+               "mode") == "lockstep"
+    assert ask(["x", "-p", "mode:=lockstep"], "plant", "mode") is None  # not a ROS argument
+
+    monkeypatch.setenv(spin.RT_PRIORITY_ENV, "0")  # (this test process stays unprivileged)
+    monkeypatch.delenv(spin.TRANSPORTS_ENV, raising=False)
+    setup = spin.prepare_process("plant", ["x", "--ros-args", "--params-file", str(overlay)])
+    assert setup.transports is None and spin.TRANSPORTS_ENV not in os.environ  # lockstep: SHM
+    setup = spin.prepare_process("plant", ["x"])
+    assert setup.transports == "UDPv4" and os.environ[spin.TRANSPORTS_ENV] == "UDPv4"
+    monkeypatch.setenv(spin.TRANSPORTS_ENV, "SHM")
+    assert spin.prepare_process("plant", ["x"]).transports is None
+    assert os.environ[spin.TRANSPORTS_ENV] == "SHM"
+
+    assert spin.default_rt_priority("plant", {}) == spin.ROLE_RT_PRIORITY["plant"]
+    assert spin.default_rt_priority("recorder", {}) == 0
+    assert spin.default_rt_priority("plant", {spin.RT_PRIORITY_ENV: "12"}) == 12
+    for bad in ("x", "-1", "100"):
+        with pytest.raises(ValueError, match="expected an integer in 0-99"):
+            spin.default_rt_priority("plant", {spin.RT_PRIORITY_ENV: bad})
+    from hydro_iso.nodes.controller import Controller
+    from hydro_iso.nodes.ground_emulator import GroundEmulator
+    from hydro_iso.nodes.plant import PlantNode
+
+    assert [spin.role_of(c) for c in (PlantNode, Controller, GroundEmulator)] == \
+        ["plant", "controller", "ground_emulator"]
+
+
+def _thread_policies(pid: int) -> set[tuple[int, int]]:
+    """(policy, priority) of every thread of process ``pid``."""
+    out = set()
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with contextlib.suppress(ProcessLookupError):
+            out.add((os.sched_getscheduler(int(tid)), os.sched_getparam(int(tid)).sched_priority))
+    return out
+
+
+def test_a_plain_node_process_schedules_itself_by_role(domain_id: int, tmp_path: Path) -> None:
+    """``hydro_iso_plant --ros-args --params-file config/hydro_iso.yaml`` (nothing else, no
+    environment of hydro-iso run): every thread SCHED_FIFO at the plant's priority, UDPv4;
+    ``-p rt_priority:=0`` moves every thread back to normal scheduling."""
+    from hydro_iso.config import config_dir
+    from hydro_iso.nodes.spin import ROLE_RT_PRIORITY
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pytest.skip("SCHED_FIFO not permitted here")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("HYDRO_ISO_RT_PRIORITY", "FASTDDS_BUILTIN_TRANSPORTS")}
+    env.update(ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED="1")
+    base = [*processes.executable("hydro_iso_plant"), "--ros-args", "--params-file",
+            str(config_dir() / "hydro_iso.yaml")]
+    want = ROLE_RT_PRIORITY["plant"]
+    for extra, policies, line in (
+            ([], {(os.SCHED_FIFO, want)}, f"SCHED_FIFO {want} (plant), transports UDPv4"),
+            (["-p", "rt_priority:=0"], {(os.SCHED_OTHER, 0)}, "normal scheduling (plant)")):
+        proc = processes.start("plant", [*base, *extra], tmp_path, env)
+        try:
+            deadline = time.monotonic() + 60.0
+            while "process: " not in proc.output() and time.monotonic() < deadline:
+                assert proc.running(), proc.output()
+                time.sleep(0.05)
+            assert line in proc.output(), proc.output()
+            assert _thread_policies(proc.popen.pid) == policies
+        finally:
+            assert proc.stop() == 0, proc.output()
