@@ -54,8 +54,14 @@ from hydro_iso.core.control import PID
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 
 #: depth of the realtime sample queues (= hydro_iso.nodes.qos.SAMPLE_DEPTH; a test keeps them
-#: equal): after a stall of the controller only this many of each topic's samples are left
+#: equal): after a stall of the controller only this many feedback samples are left
 QUEUE_DEPTH = 10
+#: the controller's /ground/imu reader keeps this many samples (250 ms at 1 kHz): after a stall
+#: of the controller the ground samples are all there and nothing needs a restart
+GROUND_QUEUE_DEPTH = 250
+#: after a stall the ground emulator publishes a backlog of up to this many samples at once
+#: instead of skipping them (its deadline loop's ``max_behind``)
+GROUND_CATCH_UP_PERIODS = 1000
 
 
 def sample_stamp_ns(k: int, rate_hz: float) -> int:
@@ -262,6 +268,11 @@ class CommandPath:
         self.fault = ""  # '' | 'silent' | 'frozen'
         self.faults = 0
         self._unknown = False  # beyond the prediction horizon: the command is faded out
+        #: the generator's output is ramped in, 0 -> 1 over restart_ramp_s, after every
+        #: (re)start and resumption: its start-up transient never meets a full-gain loop
+        self.ramp_gain = 0.0
+        self._ramp_step = (control_period_s / sensor.restart_ramp_s
+                           if sensor.restart_ramp_s > 0.0 else 1.0)
         self.generator_v = 0.0
         self.command_v = 0.0
 
@@ -335,13 +346,16 @@ class CommandPath:
         self.fade.start(max(-limit_v, min(limit_v, self.command_v)))
         self.gen.restart()
         self.generator_v = 0.0
+        self.ramp_gain = 0.0
         self.counts.restart(reason)
         self.events.append((level, f"command generator restarted: {reason}"))
 
     def ramp_in(self) -> None:
-        """The command starts from 0 V and ramps to the generator's over ``ground_fade_s``."""
+        """The next command is 0 V; it ramps in to the generator's over
+        ``restart_ramp_s``."""
         self.command_v = 0.0
-        self.fade.start(-self.generator_v)
+        self.fade.start(0.0)
+        self.ramp_gain = 0.0
 
     # -- output -------------------------------------------------------------------------------
 
@@ -387,10 +401,10 @@ class CommandPath:
                 self.fade.start(self.command_v)
             self.command_v = self.fade.next()
             return self.command_v
+        u = self.gain * x
         if self._unknown:  # known again: from the faded value to the generator's, bumpless
             self._unknown = False
-            self.fade.start(self.command_v - self.gain * x)
-        u = self.gain * x
+            self.fade.start(self.command_v - u * min(1.0, self.ramp_gain))
         if abs(u) > self.range_v:
             self.counts.range_restarts += 1
             self.command_v = u + self.fade.value
@@ -398,6 +412,10 @@ class CommandPath:
                          f"{self.range_v:.3g} V stroke limit", limit_v=self.residual_limit_v)
             u = 0.0
         self.generator_v = u
+        r = self.ramp_gain
+        if r < 1.0:
+            u *= r
+            self.ramp_gain = min(1.0, r + self._ramp_step)
         self.command_v = u + self.fade.next()
         return self.command_v
 

@@ -14,12 +14,12 @@ freeze-ground       samples  the accelerometer repeats its value at T for ARG sa
                              (fresh stamps: a stuck sensor)
 stall-controller    s        the controller process stops for ARG s (SIGSTOP): the plant
                              holds the last command; afterwards the newest QUEUE_DEPTH
-                             samples of each topic arrive at once, the older ones are lost
-                             (KEEP_LAST depth of the sample QoS)
+                             feedback and GROUND_QUEUE_DEPTH ground samples arrive at
+                             once, older ones are lost (the readers' KEEP_LAST depths)
 stall-ground        s        the ground emulator stops for ARG s: the sample due at T comes
-                             ARG s late; the ones in between are skipped when more than
-                             DEADLINE_MAX_BEHIND periods (its deadline loop skips ahead),
-                             else they arrive in a burst with it
+                             ARG s late with the ones in between, in a burst (its deadline
+                             loop catches up to GROUND_CATCH_UP_PERIODS periods, skips
+                             beyond)
 start-controller    --       no controller before T (the plant holds 0 A); it starts at T
                              from scratch, the ground already moving
 restart-controller  s        the controller dies at T, a new process starts ARG s later
@@ -34,9 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-#: periods of backlog after which the ground emulator's deadline loop skips ahead
-#: (= hydro_iso.nodes.timing.DeadlineLoop max_behind; a test keeps them equal)
-DEADLINE_MAX_BEHIND = 20
+from hydro_iso.core.command import GROUND_CATCH_UP_PERIODS
 
 #: kind -> (unit of ARG, default ARG)
 KINDS: dict[str, tuple[str, float]] = {
@@ -124,7 +122,7 @@ class FaultPlan:
             self.stalled.update(range(k0, k0 + n))
         elif f.kind == "stall-ground":
             self._delivery[k0] = [k0 + n]
-            skipped = n - 1 > DEADLINE_MAX_BEHIND
+            skipped = n - 1 > GROUND_CATCH_UP_PERIODS
             for k in range(k0 + 1, k0 + n):
                 self._delivery[k] = [] if skipped else [k0 + n]
         elif f.kind == "start-controller":

@@ -18,7 +18,13 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hydro_iso.core.command import QUEUE_DEPTH, SupervisedController, Supervision, sample_stamp_ns
+from hydro_iso.core.command import (
+    GROUND_QUEUE_DEPTH,
+    QUEUE_DEPTH,
+    SupervisedController,
+    Supervision,
+    sample_stamp_ns,
+)
 from hydro_iso.core.control import PID, Accelerometer
 from hydro_iso.core.ground import GroundMotion
 from hydro_iso.core.injection import Fault, FaultPlan
@@ -176,7 +182,7 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
             held_f += feedback_now
         elif ctl is not None:
             if held_g or held_f:  # the stall is over: the newest samples of each queue
-                ground_now = held_g[-QUEUE_DEPTH:] + ground_now
+                ground_now = held_g[-GROUND_QUEUE_DEPTH:] + ground_now
                 feedback_now = held_f[-QUEUE_DEPTH:] + feedback_now
                 held_g, held_f = [], []
             if len(ground_now) == 1 and len(feedback_now) == 1:

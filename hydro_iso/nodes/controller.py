@@ -50,7 +50,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
-from hydro_iso.core.command import SupervisedController, Supervision
+from hydro_iso.core.command import GROUND_QUEUE_DEPTH, SupervisedController, Supervision
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 from hydro_iso.nodes import convert, qos, wire
 from hydro_iso.nodes.guard import InputGuard
@@ -115,8 +115,11 @@ class Controller(InputGuard, SchemaNode):
         # wire at a third of rclpy's message-conversion cost
         self.create_subscription(JointState, contract.JOINT_STATES.name, self._on_joint_states,
                                  qos.sample_qos(lockstep), raw=True)
-        self.create_subscription(Imu, contract.GROUND_IMU.name, self._on_imu,
-                                 qos.sample_qos(lockstep), raw=True)
+        imu_qos = qos.sample_qos(lockstep)
+        if not lockstep:  # every ground sample counts (double integration): a deep queue
+            imu_qos.depth = GROUND_QUEUE_DEPTH
+        self.create_subscription(Imu, contract.GROUND_IMU.name, self._on_imu, imu_qos,
+                                 raw=True)
         self.log = SampleLog(CONTROLLER_COLUMNS)
         self._imu_by_stamp: dict[int, float] = {}  # lockstep: ground samples by stamp
         self._pending: dict[int, float] = {}  # lockstep: feedback stamp -> stroke
