@@ -696,6 +696,11 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                 self.get_logger().error(f"sample loop failed: {self._loop.error!r}")
         self.hold.force_zero()
         if self.context.ok():
+            if self.mode == "realtime" and self.samples_done:  # the exit summary's trips
+                dropped = self.rejected.counts.get(contract.VALVE_COMMANDS.name, 0)
+                self.get_logger().info(
+                    f"watchdog: {self.hold.trips} trips (timeout {self.timeout_s:g} s, ramp "
+                    f"{self.ramp_s:g} s), {dropped} commands dropped; valve at 0 A")
             # reliable readers that lag (a recorder behind a lockstep run) get the backlog
             # still in the writers' history before this process goes away
             for pub in (self._js_pub, self._pa_pub, self._pb_pub, self._machine_pub,

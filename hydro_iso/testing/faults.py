@@ -29,14 +29,12 @@ from typing import Any
 from hydro_iso import contract
 from hydro_iso.config import config_dir
 from hydro_iso.nodes import convert, processes
-from hydro_iso.nodes.spin import REALTIME_TRANSPORTS, TRANSPORTS_ENV
 from hydro_iso.nodes.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
 
 PERIOD_MS = 1.0
 FULL_SCALE_A = 0.02
 RAMP_S = WATCHDOG_RAMP_S  # the plant's defaults (watchdog_timeout_s, watchdog_ramp_s)
 TIMEOUT_S = WATCHDOG_TIMEOUT_S
-RT_PRIORITY = 10  # as hydro-iso run
 #: restart scenarios: judged over the first commands after the restart, and the isolation
 #: (1 - RMS machine / RMS passive machine, same logged ground) over a 1 s window starting
 #: RECOVERY_S after the restarted node's first command, against a reference window
@@ -129,10 +127,10 @@ class Loop:
         from rclpy.node import Node
 
         self.work = work
+        # scheduling (SCHED_FIFO by role) and transport are the node processes' own choice,
+        # as under ros2 run and hydro-iso run
         self.env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id),
-                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                    "HYDRO_ISO_RT_PRIORITY": str(RT_PRIORITY)}
-        self.env.setdefault(TRANSPORTS_ENV, REALTIME_TRANSPORTS)  # as hydro-iso run (realtime)
+                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
         self.obs = Observation()
@@ -324,6 +322,21 @@ def _isolation_pct(work: Path, windows_wall_ns: list[tuple[int, int]]) -> list[f
     return out
 
 
+def _logged_commands(work: Path, from_wall_ns: int) -> tuple[list[float], int | None]:
+    """(valve currents [A] the controller computed for the samples stamped at or after
+    ``from_wall_ns``, in order; the stamp of the first) from its log (lossless, unlike the
+    probe's KEEP_LAST 1 subscription on a loaded machine)."""
+    from hydro_iso.nodes.runlog import load_log
+
+    path = work / "controller.npz"
+    if not path.exists():
+        return [], None
+    log, _ = load_log(path)
+    keep = log["stamp_ns"] >= from_wall_ns
+    stamps = log["stamp_ns"][keep]
+    return log["current_a"][keep].tolist(), (int(stamps[0]) if stamps.size else None)
+
+
 def _judge_restart(f: list[str], m: dict[str, float], what: str) -> None:
     """The restart acceptance: at most 5 % of the first 300 commands at full scale, and the
     isolation RECOVERY_S after the first command within ISOLATION_TOLERANCE_PCT of the
@@ -359,8 +372,8 @@ def controller_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
         t_error = loop.obs.first_level("plant", 2, t_stop)
         with loop.obs.lock:
             before = [c for t, c in loop.obs.commands if t < t_stop]
-            after = [(t, c) for t, c in loop.obs.commands if t > t_cont]
         codes = loop.close()
+    after, _ = _logged_commands(work, _wall_ns(t_cont))  # samples stamped after SIGCONT
     m = {
         "detect_after_last_command_ms": trip.get("after_command_ns", math.nan) / 1e6,
         "detect_after_sigstop_ms": (trip.get("tripped_at_ns", math.nan) - t_stop) / 1e6,
@@ -371,8 +384,7 @@ def controller_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
         "current_step_at_resumption_a": step,
         "last_command_before_a": before[-1] if before else math.nan,
         "commands_after_resumption": float(len(after)),
-        "saturated_fraction_first_300_after": _saturated_fraction(
-            [c for _, c in after[:RESTART_COMMANDS]]),
+        "saturated_fraction_first_300_after": _saturated_fraction(after[:RESTART_COMMANDS]),
         "watchdog_trips_total": _num(diag, "watchdog_trips"),
     }
     f: list[str] = []
@@ -473,9 +485,7 @@ def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 2.5,
         first: int | None = None
         while time.monotonic() < deadline:
             with loop.obs.lock:
-                after = [(t, c) for t, c in loop.obs.commands if t > t_restart]
-            if after and first is None:
-                first = after[0][0]
+                first = next((t for t, _ in loop.obs.commands if t > t_restart), None)
             if first is not None and time.monotonic_ns() > first + round(
                     1e9 * max(after_s, RECOVERY_S + ISOLATION_WINDOW_S) + 1e8):
                 break
@@ -484,19 +494,18 @@ def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 2.5,
         with loop.obs.lock:
             before = [c for t, c in loop.obs.commands if t < t_kill][-RESTART_COMMANDS:]
         codes = loop.close()
-    t_first = first or 0
-    wall_kill, wall_first = _wall_ns(t_kill), _wall_ns(t_first)
+    wall_kill = _wall_ns(t_kill)
+    after, wall_first = _logged_commands(work, _wall_ns(t_restart))  # the new controller's
     s1 = round(1e9 * ISOLATION_WINDOW_S)
-    w0 = wall_first + round(1e9 * RECOVERY_S)
+    w0 = (wall_first or 0) + round(1e9 * RECOVERY_S)
     iso_ref, iso_after = _isolation_pct(work, [(wall_kill - s1, wall_kill), (w0, w0 + s1)])
     m = {
         "safe_state_after_kill_ms": (trip.get("safe_at_ns", math.nan) - t_kill) / 1e6,
         "first_command_after_start_ms": _ms(first, t_restart),
-        "first_command_after_restart_a": after[0][1] if after else math.nan,
+        "first_command_after_restart_a": after[0] if after else math.nan,
         "commands_after_restart": float(len(after)),
         "saturated_fraction_300_before_kill": _saturated_fraction(before),
-        "saturated_fraction_first_300": _saturated_fraction(
-            [c for _, c in after[:RESTART_COMMANDS]]),
+        "saturated_fraction_first_300": _saturated_fraction(after[:RESTART_COMMANDS]),
         "isolation_reference_pct": iso_ref,
         "isolation_after_restart_pct": iso_after,
     }
@@ -620,7 +629,6 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
         first_fb: int | None = None
         while time.monotonic() < deadline:
             with loop.obs.lock:
-                after = [(t, c) for t, c in loop.obs.commands if t > t_restart]
                 first_fb = next((t for t in loop.obs.feedback if t > t_restart), None)
             if first_fb is not None and time.monotonic_ns() > first_fb + round(
                     1e9 * after_s + 1e8):
@@ -630,22 +638,27 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
         plant_diag = loop.obs.latest("plant")
         codes = loop.close()
     t_err = next((t for t, lvl, v in rows if lvl >= 2), None)
+    # from the controller's own ERROR (feedback lost) to the restart: samples still queued
+    # when the plant died may be processed before it (late on a loaded machine), none after
     samples_during = {v.get("samples") for t, lvl, v in rows
-                      if t_kill + 200_000_000 < t < t_restart}
-    t_first = after[0][0] if after else 0
-    w0 = _wall_ns(t_first) + round(1e9 * RECOVERY_S)
+                      if t_err is not None and t_err <= t < t_restart}
+    from hydro_iso.nodes.runlog import load_log
+
+    plant_log, _ = load_log(work / "plant.npz")  # the new plant's (the killed one wrote none)
+    stamp0 = int(plant_log["stamp_ns"][0]) if plant_log["stamp_ns"].size else 0
+    after, wall_first = _logged_commands(work, stamp0)  # answering the new plant's samples
+    w0 = (wall_first or 0) + round(1e9 * RECOVERY_S)
     s1 = round(1e9 * ISOLATION_WINDOW_S)
-    ref0 = _wall_ns(first_fb or 0) + round(1e9 * (after_s - ISOLATION_WINDOW_S))
+    ref0 = stamp0 + round(1e9 * (after_s - ISOLATION_WINDOW_S))
     iso_after, iso_ref = _isolation_pct(work, [(w0, w0 + s1), (ref0, ref0 + s1)])
     m = {
         "controller_error_after_kill_ms": _ms(t_err, t_kill),
         "feedback_lost_reported": float(lost),
         "controller_sample_counts_while_dead": float(len(samples_during)),
         "first_feedback_after_start_ms": _ms(first_fb, t_restart),
-        "first_command_after_restart_a": after[0][1] if after else math.nan,
+        "first_command_after_restart_a": after[0] if after else math.nan,
         "saturated_fraction_300_before_kill": _saturated_fraction(before),
-        "saturated_fraction_first_300": _saturated_fraction(
-            [c for _, c in after[:RESTART_COMMANDS]]),
+        "saturated_fraction_first_300": _saturated_fraction(after[:RESTART_COMMANDS]),
         "commands_after_restart": float(len(after)),
         "plant_dropped_commands": _num(plant_diag, f"bad_messages{contract.VALVE_COMMANDS.name}")
         if f"bad_messages{contract.VALVE_COMMANDS.name}" in plant_diag else 0.0,
@@ -655,8 +668,8 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
     f: list[str] = []
     _check(f, not math.isnan(m["controller_error_after_kill_ms"]), "no ERROR from controller")
     _check(f, m["feedback_lost_reported"] == 1.0, "feedback loss not reported")
-    # the PID runs only on feedback samples: an unchanged sample count while the plant is dead
-    # proves it did not integrate
+    # the PID runs only on feedback samples: an unchanged sample count while the controller
+    # knows the plant is dead proves it did not integrate
     _check(f, m["controller_sample_counts_while_dead"] <= 1, "the PID ran without feedback")
     _judge_restart(f, m, "plant")
     _check(f, codes.get("controller") == 0, f"exit codes {codes}")
