@@ -117,9 +117,11 @@ MAX_RATE_HZ = 1e5
 RT_PRIORITY_RANGE = (0, 99)
 """SCHED_FIFO priorities on Linux are 1..99; 0 means normal scheduling."""
 RUN_BYTES_PER_SAMPLE = 16_000
-"""Peak memory of ``hydro-iso run`` per sample (all processes, with margin): the offline
-controlled and passive references of :data:`hydro_iso.config.SIMULATE_BYTES_PER_SAMPLE`
-plus the plant's and controller's per-sample logs."""
+"""Peak memory of ``hydro-iso run`` per sample (all processes), an estimate: the offline
+controlled and passive references cost what ``simulate`` does (measured, see
+:data:`hydro_iso.config.SIMULATE_BYTES_PER_SAMPLE`), plus the plant's and controller's
+per-sample logs and the ground emulator's motion; not measured on its own (on this loaded
+machine the lockstep run for it did not finish)."""
 
 
 def _writable_dir(d: Path, flag: str, path: Path) -> None:

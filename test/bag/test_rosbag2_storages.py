@@ -288,3 +288,43 @@ def test_bag_info_json_is_strict_on_every_sample(
 
 def _reject(token: str) -> Callable[[], None]:
     raise AssertionError(f"not strict JSON: {token}")
+
+
+def test_requested_topic_that_cannot_be_recorded_is_an_error(
+        ros_context: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``record --topics /odom`` without the type installed: an error that stops the recording
+    (was one WARN and rc 0 with every /odom message lost).  The missing package is emulated by
+    an import_message_type that fails for std_msgs/msg/String only."""
+    import time
+
+    from rclpy.node import Node
+    from std_msgs.msg import String
+
+    import hydro_iso.nodes.recorder as recorder
+    from hydro_iso.bag.options import RecorderConfig
+
+    real = recorder.import_message_type
+
+    def fake(type_name: str) -> Any:
+        if type_name == "std_msgs/msg/String":
+            raise ImportError("No module named 'std_msgs' (emulated)")
+        return real(type_name)
+
+    monkeypatch.setattr(recorder, "import_message_type", fake)
+    pub_node = Node("talker_h6", context=ros_context)
+    pub = pub_node.create_publisher(String, "/chatter", 10)
+    rec = recorder.RecorderNode(RecorderConfig(tmp_path / "bag", topics=("/chatter",),
+                                               discovery_period_s=0.1),
+                                context=ros_context).start()
+    try:
+        deadline = time.monotonic() + 10.0
+        while rec.running and time.monotonic() < deadline:
+            pub.publish(String(data="x"))
+            time.sleep(0.05)
+        assert not rec.running, "the recorder kept running without its requested topic"
+        assert rec.error is not None and "requested topic /chatter cannot be recorded" in \
+            rec.error and "std_msgs/msg/String" in rec.error
+    finally:
+        rec.stop()
+        rec.destroy_node()
+        pub_node.destroy_node()
