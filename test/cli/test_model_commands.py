@@ -76,3 +76,18 @@ def test_bad_input_gives_one_line_and_exit_2(capsys: pytest.CaptureFixture[str],
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_simulate_with_faults(capsys: pytest.CaptureFixture[str]) -> None:
+    """--fault: the same loop with node-like faults; a 50 ms controller stall and 20 dropped
+    accelerometer samples cost at most a few points (the command path recovers)."""
+    clean = run_json(capsys, "simulate", "case2", "--plant", "linear")
+    hit = run_json(capsys, "simulate", "case2", "--plant", "linear",
+                   "--fault", "stall-controller@1.0:0.05", "--fault", "drop-ground@1.2:20")
+    assert hit["faults"] == ["stall-controller@1:0.05", "drop-ground@1.2:20"]
+    assert clean["faults"] == []
+    assert hit["stable"] and abs(hit["isolation_pct"] - clean["isolation_pct"]) < 3.0
+    assert hit["isolation_pct"] != clean["isolation_pct"]  # the faults did something
+    assert main(["simulate", "case2", "--fault", "drop-ground@1:0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "whole number of samples" in err
