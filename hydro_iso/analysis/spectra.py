@@ -317,3 +317,39 @@ def vc_curve_table(
 ) -> dict[str, FloatArray]:
     """Limits of each curve at ``centres_hz`` [m/s] (NaN outside its range), for plotting."""
     return {c.name: c.limit_m_s(centres_hz) for c in curves}
+
+
+INJECTED_BAND_HZ: tuple[float, float] = (63.0, 400.0)
+"""Nominal one-third-octave centres of the band :func:`injected_band_ratio` looks at: above the
+machine's isolation band and the ground spectrum of the cases (so an exact loop leaves almost
+nothing there), below the 1 kHz loop's Nyquist frequency; edges 56.2-446.7 Hz."""
+
+
+def injected_band_ratio(
+    v_realtime_m_s: npt.ArrayLike, v_reference_m_s: npt.ArrayLike, fs_hz: float,
+    band_hz: tuple[float, float] = INJECTED_BAND_HZ,
+) -> float:
+    """RMS velocity in ``band_hz`` of a realtime run over the same of its reference run.
+
+    The reference is the same case (ground, controller, plant, rate) run exactly (lockstep,
+    which equals the offline simulation); what the realtime run has more in the band is
+    vibration the emulated loop injects (late or missing commands, watchdog transients), not
+    physics.  1 means none; the records should cover the same steady-state window.  Welch
+    PSD with 1 s Hann segments (1 Hz bins: the 63 Hz band is 14 bins wide), band powers summed
+    over the one-third-octave bands whose nominal centres lie in ``band_hz``.
+
+    Raises:
+        SeriesError: a record shorter than 16 samples; ValueError: the reference has no
+        power in the band (nothing to compare with).
+    """
+    lo, hi = band_hz
+    nperseg = max(16, round(fs_hz))
+
+    def rms(v: npt.ArrayLike) -> float:
+        return third_octave_velocity(v, fs_hz, kind="velocity", f_min_hz=lo, f_max_hz=hi,
+                                     nperseg=nperseg).total_rms_m_s
+
+    ref = rms(v_reference_m_s)
+    if not ref > 0.0:
+        raise ValueError(f"the reference run has no velocity in {lo:g}-{hi:g} Hz")
+    return rms(v_realtime_m_s) / ref

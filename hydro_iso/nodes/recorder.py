@@ -69,7 +69,6 @@ from hydro_iso.bag.metadata import BagMetadata
 from hydro_iso.bag.options import RecorderConfig, add_record_arguments, record_config
 from hydro_iso.bag.qos import Qos, adapt_request
 from hydro_iso.bag.writer import BagStorageError, BagWriter, TopicSpec, WriteFailure
-from hydro_iso.nodes import wire
 
 try:
     from rclpy._rclpy_pybind11 import RCLError
@@ -311,13 +310,11 @@ class RecorderNode(Node):
     def _report_progress(self, clock: bytes) -> None:
         """Tell a lockstep plant which /clock value is on its way to disk: every message
         taken so far is written (the writer buffers and flushes; a crash loses at most the
-        flush interval, as for any recording)."""
-        try:
-            stamp_ns = wire.clock_ns(clock)
-        except wire.WireError:
-            return  # not our plant's clock: nothing to report
+        flush interval, as for any recording).  The newest /clock message itself is the
+        report (same type; the plant checks it), so the recorder decodes nothing and imports
+        no loop code."""
         self._clock_written = clock
-        self._progress_pub.publish(wire.clock_bytes(stamp_ns))
+        self._progress_pub.publish(clock)
 
     def _drain_executor_queue(self) -> int:
         n = 0
