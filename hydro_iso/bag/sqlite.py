@@ -32,10 +32,19 @@ _BATCH = 512
 
 
 def _connect(path: Path) -> sqlite3.Connection:
-    """A read-only connection; ``immutable`` where the folder is read-only (WAL bags)."""
+    """A read-only connection that writes nothing beside the file.
+
+    A finished bag is opened ``immutable`` (SQLite then creates no ``-shm``/``-wal`` files,
+    which ``mode=ro`` does for rosbag2's WAL-mode databases).  A bag with a non-empty
+    ``-wal`` (its recorder did not close it) is opened ``mode=ro`` so the WAL's messages are
+    read too; that needs the folder to be writable.
+    """
     uri = path.resolve().as_uri()
+    wal = path.with_name(path.name + "-wal")
+    pending = wal.is_file() and wal.stat().st_size > 0
+    modes = ("mode=ro", "mode=ro&immutable=1") if pending else ("mode=ro&immutable=1",)
     last: Exception | None = None
-    for mode in ("mode=ro", "mode=ro&immutable=1"):
+    for mode in modes:
         try:
             con = sqlite3.connect(f"{uri}?{mode}", uri=True, check_same_thread=False)
             con.execute("SELECT count(*) FROM sqlite_master").fetchone()

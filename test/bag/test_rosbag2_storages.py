@@ -42,7 +42,7 @@ def sql_counts(bag: Path) -> Counter[str]:
     files = [bag] if bag.is_file() else sorted(bag.glob("*.db3"))
     counts: Counter[str] = Counter()
     for f in files:
-        con = sqlite3.connect(f"{f.resolve().as_uri()}?mode=ro", uri=True)
+        con = sqlite3.connect(f"{f.resolve().as_uri()}?mode=ro&immutable=1", uri=True)
         try:
             for name, n in con.execute(
                     "SELECT t.name, count(m.id) FROM topics t LEFT JOIN messages m "
@@ -56,7 +56,7 @@ def sql_counts(bag: Path) -> Counter[str]:
 def sql_time_range(bag: Path) -> tuple[int, int]:
     lo, hi = [], []
     for f in sorted(bag.glob("*.db3")):
-        con = sqlite3.connect(f"{f.resolve().as_uri()}?mode=ro", uri=True)
+        con = sqlite3.connect(f"{f.resolve().as_uri()}?mode=ro&immutable=1", uri=True)
         a, b = con.execute("SELECT min(timestamp), max(timestamp) FROM messages").fetchone()
         con.close()
         if a is not None:
@@ -113,8 +113,12 @@ def analyze_json(capsys: pytest.CaptureFixture[str], bag: Path) -> dict[str, Any
 @pytest.mark.parametrize("name", REAL_DB3)
 def test_real_sqlite3_bags_open_with_the_counts_sql_finds(name: str) -> None:
     bag = SQLITE / name
+    folder = bag if bag.is_dir() else bag.parent
+    files_before = sorted(folder.iterdir())
     expected = sql_counts(bag)
     listed, yielded = reader_counts(bag)
+    # reading writes nothing (SQLite's mode=ro makes -shm/-wal files beside WAL databases)
+    assert sorted(folder.iterdir()) == files_before
     assert listed == expected
     assert yielded == Counter({k: v for k, v in expected.items() if v})
     with BagReader(bag) as r:
@@ -328,3 +332,29 @@ def test_requested_topic_that_cannot_be_recorded_is_an_error(
         rec.stop()
         rec.destroy_node()
         pub_node.destroy_node()
+
+
+def test_db3_with_pending_wal_reads_the_wal_too(tmp_path: Path) -> None:
+    """A .db3 whose recorder died leaves messages in its -wal file: they are read too."""
+    src = tmp_path / "live"
+    shutil.copytree(SQLITE / "talker", src)
+    db = src / "talker.db3"
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA journal_mode=WAL")
+    con.execute("PRAGMA wal_autocheckpoint=0")
+    (tid,) = con.execute("SELECT id FROM topics WHERE name = '/topic'").fetchone()
+    t_last = con.execute("SELECT max(timestamp) FROM messages").fetchone()[0]
+    con.executemany("INSERT INTO messages (topic_id, timestamp, data) VALUES (?, ?, ?)",
+                    [(tid, t_last + k, b"\x00\x01\x00\x00\x02\x00\x00\x00x\x00") for k in
+                     range(1, 6)])
+    con.commit()
+    killed = tmp_path / "killed"  # the files as a killed recorder leaves them
+    killed.mkdir()
+    for f in src.iterdir():
+        shutil.copy(f, killed / f.name)
+    con.close()
+    assert (killed / "talker.db3-wal").stat().st_size > 0
+    with BagReader(killed) as r:
+        assert r.topics["/topic"].message_count == 15
+        assert sum(1 for m in r.messages(["/topic"])) == 15
+        assert r.warnings and "says 20 messages, the storage files hold 25" in r.warnings[0]
