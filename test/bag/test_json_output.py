@@ -104,3 +104,34 @@ def test_run_lockstep_json_with_recording(
         assert rec["dropped_messages"] == int(r.metadata.custom_data[  # type: ignore[union-attr]
             "hydro_iso.dropped_messages"]) == 0
     assert rec["finalised"] is True and rec["error"] is None
+
+
+def test_record_json_after_sigint(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    bag = tmp_path / "rec"
+    exe = Path(sys.executable).with_name("hydro-iso")
+    proc = subprocess.Popen([str(exe), "record", str(bag), "--json"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "ROS_DOMAIN_ID": str(next_domain())})
+    try:
+        deadline = time.monotonic() + 30.0
+        while not bag.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    res = json.loads(out, parse_constant=_reject)
+    assert res["finalised"] is True and res["error"] is None and res["exit_code"] == 0
+    with BagReader(bag) as r:
+        assert res["messages"] == r.message_count and res["topics"] == len(r.topics)
+    assert "recorded" in err  # the recorder's own summary line went to stderr
