@@ -475,7 +475,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hydro_iso_recorder", description=__doc__.split("\n")[0])
     add_record_arguments(parser)
     args = parser.parse_args(remove_ros_args(all_args)[1:])
-    return run(record_config(args), all_args)
+    try:
+        config = record_config(args)
+    except ValueError as err:  # bad regex, topic name or number: one line, exit code 2
+        parser.error(str(err))
+    return run(config, all_args)
 
 
 if __name__ == "__main__":
