@@ -682,11 +682,38 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
         f"[{after_s - ISOLATION_WINDOW_S:g}, {after_s:g}] s", m, tuple(f))
 
 
+def _delivery(work: Path, from_wall_ns: int, to_wall_ns: int) -> tuple[float, float, float]:
+    """Over [from, to] (wall-clock stamps): (plant samples published, the share the controller
+    answered (its log: lossless), the share of those answers that reached the plant (its log's
+    latency column) - i.e. how much of the loop's own traffic the KEEP_LAST queues delivered)."""
+    import numpy as np
+
+    from hydro_iso.nodes.runlog import load_log
+
+    plant, _ = load_log(work / "plant.npz")
+    ctrl, _ = load_log(work / "controller.npz")
+    ps = plant["stamp_ns"]
+    w = (ps >= from_wall_ns) & (ps <= to_wall_ns)
+    samples = float(w.sum())
+    cs = ctrl["stamp_ns"]
+    answered = float(((cs >= from_wall_ns) & (cs <= to_wall_ns)).sum())
+    reached = float(np.isfinite(plant["latency_ns"][w]).sum())
+    return samples, answered / max(samples, 1.0), reached / max(answered, 1.0)
+
+
 def bad_messages(work: Path, domain_id: int, t_fault_s: float = 1.0,
                  n: int = 300) -> ScenarioResult:
-    """Publish NaN / absurd / malformed messages on the loop's topics while it runs."""
+    """Publish NaN / absurd / malformed messages on the loop's topics while it runs.
+
+    Every bad message a node *receives* must be dropped and counted; how many it receives
+    depends on its queue (KEEP_LAST 10 for samples, 1 for commands) and on how far its
+    executor lags on a loaded machine, so the expected counts are scaled by the share of the
+    loop's own traffic the same queues delivered over the burst (from the nodes' logs)."""
+    import numpy as np
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
+
+    from hydro_iso.nodes.runlog import load_log
 
     with running_loop(work, domain_id) as loop:
         time.sleep(t_fault_s)
@@ -699,27 +726,54 @@ def bad_messages(work: Path, domain_id: int, t_fault_s: float = 1.0,
             js.header.stamp = convert.to_time(now + 10**12)
             loop.bad_js.publish(js if i % 2 else convert.joint_msg(now, "wrong", 0.0, 0.0, 0.0))
             time.sleep(0.002)
+        t1 = time.monotonic_ns()
         time.sleep(1.5)
         plant, ctrl = loop.obs.latest("plant"), loop.obs.latest("controller")
         with loop.obs.lock:
             late = [c for t, c in loop.obs.commands if t > t0]
         warn = loop.obs.first_level("controller", 1, t0)
         codes = loop.close()
-    m = {"sent_per_topic": float(n), "plant_bad_messages": _num(plant, "bad_messages"),
+    w0, w1 = _wall_ns(t0), _wall_ns(t1)
+    samples, answered, reached = _delivery(work, w0, w1)
+    plant_log, _ = load_log(work / "plant.npz")
+    ctrl_log, _ = load_log(work / "controller.npz")
+    after = ctrl_log["stamp_ns"] > w0
+    currents = plant_log["current_a"][plant_log["stamp_ns"] > w0]
+    m = {"sent_per_topic": float(n), "burst_s": (t1 - t0) / 1e9,
+         "plant_bad_messages": _num(plant, "bad_messages"),
          "controller_bad_messages": _num(ctrl, "bad_messages"),
-         "non_finite_controller_commands": float(sum(not math.isfinite(c) for c in late)),
-         "controller_commands_meanwhile": float(len(late)),
+         "loop_samples_during_burst": samples,
+         "controller_answered_share": answered, "commands_reaching_plant_share": reached,
+         "non_finite_controller_commands": float(
+             (~np.isfinite(ctrl_log["current_a"][after])).sum()
+             + sum(not math.isfinite(c) for c in late)),
+         "max_abs_valve_current_a": float(np.abs(currents).max()) if currents.size
+         else math.nan,
+         "controller_commands_meanwhile": float(after.sum()),
          "controller_warn_after_ms": _ms(warn, t0)}
     f: list[str] = []
-    # /valve/commands is KEEP_LAST 1: a burst may overwrite some before the plant takes them
-    _check(f, m["plant_bad_messages"] >= 0.5 * n, "plant did not count the bad commands")
+    # /valve/commands is KEEP_LAST 1: a command overwritten before the plant takes it is
+    # never received; half of what its queue delivers of the controller's own (the bad ones
+    # interleave with them at twice the spacing)
+    plant_expected = 0.5 * reached * n
+    _check(f, m["plant_bad_messages"] >= plant_expected,
+           f"plant counted {m['plant_bad_messages']:.0f} bad commands, expected >= "
+           f"{plant_expected:.0f} ({100 * reached:.0f} % of the controller's reached it)")
     _check(f, m["non_finite_controller_commands"] == 0, "a NaN got through to the valve")
-    _check(f, m["controller_commands_meanwhile"] > 1000, "the loop stopped")
-    _check(f, m["controller_bad_messages"] >= 0.9 * 2 * n, "controller did not count them")
+    _check(f, m["max_abs_valve_current_a"] <= FULL_SCALE_A, "the valve current left its range")
+    # at least half the samples answered while the burst and the following 1.5 s ran
+    _check(f, m["controller_commands_meanwhile"] > 0.5 * (m["burst_s"] + 1.5) / (1e-3 * PERIOD_MS),
+           f"the loop stopped ({m['controller_commands_meanwhile']:.0f} commands)")
+    ctrl_expected = 0.9 * answered * 2 * n
+    _check(f, m["controller_bad_messages"] >= ctrl_expected,
+           f"controller counted {m['controller_bad_messages']:.0f} bad samples, expected >= "
+           f"{ctrl_expected:.0f} (it answered {100 * answered:.0f} % of the loop's samples)")
     _check(f, all(c == 0 for c in codes.values()), f"a node crashed: {codes}")
     return ScenarioResult("bad_messages", f"{n} NaN/absurd/malformed messages on each of "
                           "/valve/commands, /ground/imu, /joint_states at 500 Hz",
-                          "dropped, counted, reported; no crash; the loop runs on", m, tuple(f))
+                          "dropped, counted (every one received: scaled by what the same "
+                          "queues delivered of the loop's own), reported; no crash, no NaN or "
+                          "out-of-range current at the valve; the loop runs on", m, tuple(f))
 
 
 # -- recorder faults -------------------------------------------------------------------------
