@@ -181,10 +181,12 @@ class GroundEmulator(SchemaNode):
         # pre-serialized CDR (nodes.wire): a third of the cost of publish(message) here
         imu = wire.imu_bytes(stamp_ns, measured)
         ground = wire.ground_bytes(stamp_ns, g)
-        # /sim/ground first: in lockstep the plant's next step waits for it (the controller
-        # needs this accelerometer sample only with the plant sample that follows)
-        self._ground_pub.publish(ground)
-        self._imu_pub.publish(imu)
+        if self.mode == "lockstep":  # /sim/ground first: the plant's next step waits for it
+            self._ground_pub.publish(ground)  # (the controller needs this accelerometer
+            self._imu_pub.publish(imu)  # sample only with the plant sample that follows)
+        else:
+            self._imu_pub.publish(imu)
+            self._ground_pub.publish(ground)
         self._last_msgs = (imu, ground)
         self._last_stamp = stamp_ns
         self.samples += 1
