@@ -61,6 +61,7 @@ _MESSAGE_OP: Final = 0x05
 _CHUNK_OP: Final = 0x06
 _LOG_TIME = itemgetter(1)
 _log = logging.getLogger("hydro_iso.bag")
+_WARNED: set[tuple[str, str]] = set()
 
 
 @dataclass(frozen=True)
@@ -354,7 +355,9 @@ class BagReader:
         self.end_ns = max((f.end_ns for f in filled), default=0)
         self.warnings = self._disagreements()
         for w in self.warnings:
-            _log.warning("warning: %s: %s", path, w)
+            if (str(path), w) not in _WARNED:  # once per process (play opens the bag twice)
+                _WARNED.add((str(path), w))
+                _log.warning("warning: %s: %s", path, w)
 
     def _disagreements(self) -> list[str]:
         """Where ``metadata.yaml`` and the storage files disagree (the data is believed)."""

@@ -154,7 +154,11 @@ def test_sqlite3_qos_ints_and_pre_galactic_infinity() -> None:
     assert rosout.liveliness == "automatic"
 
 
-def test_narrow_metadata_window_the_data_is_believed(caplog: pytest.LogCaptureFixture) -> None:
+def test_narrow_metadata_window_the_data_is_believed(
+        caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
+    import hydro_iso.bag.reader as reader
+
+    monkeypatch.setattr(reader, "_WARNED", set())  # warned once per process: not yet here
     bag = SQLITE / "wbag"  # five files, metadata says 2623 ns + 411 ns, data 1000..2998 ns
     meta = read_metadata(bag)
     assert (meta.starting_time_ns, meta.duration_ns, meta.message_count) == (2623, 411, 6074)
