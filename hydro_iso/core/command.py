@@ -60,8 +60,9 @@ QUEUE_DEPTH = 10
 #: of the controller the ground samples are all there and nothing needs a restart
 GROUND_QUEUE_DEPTH = 250
 #: after a stall the ground emulator publishes a backlog of up to this many samples at once
-#: instead of skipping them (its deadline loop's ``max_behind``)
-GROUND_CATCH_UP_PERIODS = 1000
+#: instead of skipping them (its deadline loop's ``max_behind``; = the controller's queue, so
+#: a burst never overflows it and never costs more than ~1 ms of integration)
+GROUND_CATCH_UP_PERIODS = GROUND_QUEUE_DEPTH
 
 
 def sample_stamp_ns(k: int, rate_hz: float) -> int:

@@ -201,7 +201,7 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
                         if answer is not None:
                             latest_a = answer
             ctl.check(stamp)
-            ctl.events.clear()
+            ctl.drain_events()
         if ctl is None:
             append((0.0, 0.0, 0.0, applied_a, out.stroke_m, out.x_machine_m, out.v_machine_m_s,
                     out.pressure_a_pa, out.pressure_b_pa, out.force_n, out.at_end_stop, False))

@@ -1,23 +1,22 @@
 # mypy: disable-error-code="no-untyped-call"
-"""Controller node: command generator + PID, one core step per feedback sample.
+"""Controller node: command generator + PID, one core call per message.
 
-On each ``/joint_states`` sample k it calls :meth:`ControllerStep.update` with the ground
-acceleration from ``/ground/imu`` and the stroke, and publishes the valve current on
-``/valve/commands`` at once, labelled with the stamp of sample k (see :mod:`.convert`).
+Each ``/ground/imu`` sample goes to :meth:`SupervisedController.ground`, each
+``/joint_states`` sample to :meth:`SupervisedController.feedback`, whose valve current is
+published on ``/valve/commands`` at once, labelled with the stamp of the feedback sample (see
+:mod:`.convert`).  The command generator integrates the ground samples on their stamps (in
+stamp order, a repeated or skipped sample counted, never drifting):
 
-The command generator runs once per accelerometer sample (it double-integrates: a repeated or
-skipped sample would drift), the PID once per feedback sample:
-
-* realtime: before the PID of feedback sample k, every buffered ``/ground/imu`` sample stamped
-  at or before t_k goes through the command generator, in stamp order (later ones wait for the
-  next feedback sample), so the command is that of the ground at t_k.
+* realtime: before the PID of feedback sample k, every buffered ground sample stamped at or
+  before t_k is integrated (later ones wait for the next feedback sample), so the command is
+  that of the ground at t_k (predicted from the state when that sample is late).
 * lockstep: waits for the ``/ground/imu`` sample stamped t_k and processes feedback samples
-  strictly in stamp order, so the sequence is the offline one.
+  strictly in stamp order: the calls, and so the numbers, of the offline loop.
 
 Gains change live and bumplessly (``ros2 param set /controller kp 0.5``); values are
 validated by :class:`~hydro_iso.core.params.ControllerParams` and an invalid value is refused
 with its ParameterError text.  The command-generator settings and the two plant constants it
-needs (transducer and valve-driver gains) are read-only.
+needs (transducer and valve-driver gains, stroke limit) are read-only.
 
 Faults: the command path and its supervision are one ROS-free object,
 :class:`~hydro_iso.core.command.SupervisedController` (the same one ``hydro-iso simulate`` runs
@@ -250,7 +249,7 @@ class Controller(InputGuard, SchemaNode):
             t0 = time.perf_counter_ns()
             self.core.ground(stamp, accel)
             current = self.core.feedback(stamp, self._pending.pop(stamp), stamp)
-            self.core.events.clear()
+            self.core.drain_events()  # lockstep: no faults to report (the offline sequence)
             self._publish_command(stamp, 0.0 if current is None else current, t0)
             for old in [s for s in self._imu_by_stamp if s < stamp]:
                 del self._imu_by_stamp[old]
