@@ -98,6 +98,9 @@ from hydro_iso.nodes.watchdog import (
 )
 
 ACK_TIMEOUT_S = 3.0  # at exit: longest wait for lagging reliable readers (e.g. a recorder)
+# realtime: the history holds only a few samples, so a lagging reader has little to fetch; a
+# reader that was killed stays matched until its lease expires and would be waited for in full
+REALTIME_ACK_TIMEOUT_S = 0.3
 # lockstep with a recorder (its /recorder/progress): steps allowed ahead of the newest /clock it
 # has written.  8 messages per step, so 50 steps stay below Fast DDS's shared-memory port
 # (512 messages) and far below the writers' history (qos.LOCKSTEP_DEPTH = 1000); at ~2500
@@ -695,22 +698,26 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             if self._loop.error is not None and self.context.ok():  # not a shutdown race
                 self.get_logger().error(f"sample loop failed: {self._loop.error!r}")
         self.hold.force_zero()
-        if self.context.ok():
-            if self.mode == "realtime" and self.samples_done:  # the exit summary's trips
-                dropped = self.rejected.counts.get(contract.VALVE_COMMANDS.name, 0)
-                self.get_logger().info(
-                    f"watchdog: {self.hold.trips} trips (timeout {self.timeout_s:g} s, ramp "
-                    f"{self.ramp_s:g} s), {dropped} commands dropped; valve at 0 A")
-            # reliable readers that lag (a recorder behind a lockstep run) get the backlog
-            # still in the writers' history before this process goes away
-            for pub in (self._js_pub, self._pa_pub, self._pb_pub, self._machine_pub,
-                        self._clock_pub):
-                if pub is not None:
-                    pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
-        if self.log_file:
+        if self.context.ok() and self.mode == "realtime" and self.samples_done:
+            dropped = self.rejected.counts.get(contract.VALVE_COMMANDS.name, 0)
+            self.get_logger().info(  # the exit summary's watchdog line
+                f"watchdog: {self.hold.trips} trips (timeout {self.timeout_s:g} s, ramp "
+                f"{self.ramp_s:g} s), {dropped} commands dropped; valve at 0 A")
+        if self.log_file:  # first: a stop that escalates during the wait below keeps it
             meta = {"node": self.get_name(), "mode": self.mode, "plant": self.kind,
                     "rate_hz": self.rate_hz, "timing": self.timing_summary()}
             self.log.save(self.log_file, meta, self.log_arrays())
+        if self.context.ok():
+            # reliable readers that lag (a recorder behind a lockstep run) get the backlog
+            # still in the writers' history before this process goes away; one deadline for
+            # all writers (a killed reader is never acknowledged: it would cost 5x the wait)
+            deadline = time.monotonic() + (ACK_TIMEOUT_S if self.mode == "lockstep"
+                                           else REALTIME_ACK_TIMEOUT_S)
+            for pub in (self._js_pub, self._pa_pub, self._pb_pub, self._machine_pub,
+                        self._clock_pub):
+                left = deadline - time.monotonic()
+                if pub is not None and left > 0:
+                    pub.wait_for_all_acked(Duration(seconds=left))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -43,7 +43,8 @@ MAX_SATURATED_FRACTION = 0.05
 RECOVERY_S = 0.5
 ISOLATION_WINDOW_S = 1.0
 ISOLATION_TOLERANCE_PCT = 5.0  # points below the reference window (as issue 9's acceptance)
-RESTART_TIMEOUT_S = 30.0  # a restarted node's imports alone took 10-20 s at load 15
+STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of the loop's nodes before SIGTERM/SIGKILL
+RESTART_TIMEOUT_S = 60.0  # a (re)started node's imports alone took 10-20 s at load 15-20
 
 
 def _trip_after(obs: Observation, since_ns: int, until_ns: int | None = None
@@ -210,7 +211,7 @@ class Loop:
         while not self._stop.is_set() and self.ctx.ok():
             self.executor.spin_once(timeout_sec=0.05)
 
-    def wait_running(self, timeout_s: float = 30.0) -> int:
+    def wait_running(self, timeout_s: float = RESTART_TIMEOUT_S) -> int:
         """Monotonic ns of the first feedback sample; raises RuntimeError on a timeout."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
@@ -224,7 +225,8 @@ class Loop:
         raise RuntimeError("the loop did not start")
 
     def close(self) -> dict[str, int]:
-        codes = processes.stop_all(list(self.procs.values()))
+        # a clean stop (summary, log written) took 5-10 s at load 15-20: escalate later
+        codes = processes.stop_all(list(self.procs.values()), int_timeout_s=STOP_TIMEOUT_S)
         self._stop.set()
         self._thread.join(timeout=5.0)
         self.executor.shutdown(timeout_sec=1.0)
@@ -791,7 +793,7 @@ LOSS_MARGIN_S = POLL_PERIOD_S + 0.048
 _STORED = re.compile(r"(\d+) of (\d+) messages reached the disk")
 
 
-def start_recorder(loop: Loop, bag: Path, *args: str, timeout_s: float = 15.0
+def start_recorder(loop: Loop, bag: Path, *args: str, timeout_s: float = RESTART_TIMEOUT_S
                    ) -> processes.NodeProcess:
     """Start ``hydro_iso_recorder BAG ARGS`` (all topics) on the loop's domain and wait until
     it records every loop topic; raises RuntimeError otherwise."""
