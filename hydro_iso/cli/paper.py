@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from hydro_iso.cli.common import USER_ERRORS, fail, print_json, table
+from hydro_iso.cli.common import USER_ERRORS, check_output_dir, fail, print_json, table
 
 HELP = "reproduce the paper's claims (table) and its Figs. 5-7 (PNGs)"
 
@@ -67,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
     from hydro_iso.core.params import with_changes
 
     try:
+        if not args.no_plots:
+            check_output_dir(args.out, "--out")
         s = load_settings()
         paper = load_controller("paper")
         tuned = load_controller("tuned")

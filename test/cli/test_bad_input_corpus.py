@@ -136,6 +136,8 @@ CORPUS: list[tuple[list[str], str]] = [
     (["record", "new_bag", "--max-bag-size", "-1"], "--max-bag-size"),
     (["record", "full_dir"], "already exists and is not empty"),
     (["record", "/proc/new_bag"], "not writable"),
+    (["paper", "--out", "/proc/paper"], "not writable"),
+    (["paper", "--out", "a_file"], "exists and is not a folder"),
     (["faults", "--only", "no_such_scenario"], "unknown scenario"),
     (["bench", "--seconds", "0"], "--seconds"),
     (["no_such_command"], "invalid choice"),
