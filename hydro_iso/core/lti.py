@@ -130,22 +130,33 @@ def closed_loop_poles(prm: PlantParams, ctrl: ControllerParams, rate_hz: float) 
     dt = 1.0 / rate_hz
     phi, g_hold, _ = LinearPlant(prm, dt).matrices
     (eb, ea), _ = controller_tf(ctrl, dt)
+    return poles_from_matrices(phi, g_hold, prm.transducer_v_per_m, prm.valve_driver_a_per_v,
+                               eb, ea)
+
+
+def poles_from_matrices(phi: FloatArray, g_hold: FloatArray, ktp: float, drv: float,
+                        eb: FloatArray, ea: FloatArray) -> np.ndarray:
+    """Closed-loop poles from the sampled plant (Phi, g_hold) and the error-path controller
+    polynomials (z^-1); ``phi`` and ``g_hold`` may be stacked (P, n, n) and (P, n)."""
     m = max(len(eb), len(ea))
     num = np.pad(eb, (0, m - len(eb)))
     den = np.pad(ea, (0, m - len(ea)))
     ac, bc, cc, dc = scipy.signal.tf2ss(num, den)
-    n, nc = phi.shape[0], ac.shape[0]
-    cy = np.zeros((1, n))
-    cy[0, 3] = 1.0  # stroke (ground = 0)
-    ktp, drv = prm.transducer_v_per_m, prm.valve_driver_a_per_v
-    big = np.zeros((n + 1 + nc, n + 1 + nc))
-    big[:n, :n] = phi
-    big[:n, n] = g_hold * drv
-    big[n, :n] = (-dc * ktp @ cy).ravel()
-    big[n, n + 1:] = cc.ravel()
-    big[n + 1:, :n] = -ktp * (bc @ cy)
-    big[n + 1:, n + 1:] = ac
-    return np.linalg.eigvals(big)
+    stacked = phi.ndim == 3
+    phis = phi if stacked else phi[None]
+    gs = g_hold if stacked else g_hold[None]
+    p_count, n = phis.shape[0], phis.shape[1]
+    nc = ac.shape[0]
+    big = np.zeros((p_count, n + 1 + nc, n + 1 + nc))
+    big[:, :n, :n] = phis
+    big[:, :n, n] = gs * drv
+    # stroke (ground = 0) is state 3
+    big[:, n, 3] = -float(dc.ravel()[0]) * ktp
+    big[:, n, n + 1:] = cc.ravel()
+    big[:, n + 1:, 3] = -ktp * bc.ravel()
+    big[:, n + 1:, n + 1:] = ac
+    poles = np.linalg.eigvals(big)
+    return poles if stacked else poles[0]
 
 
 @dataclass(frozen=True)

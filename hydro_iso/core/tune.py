@@ -1,0 +1,381 @@
+"""Worst-case controller design over a plant uncertainty set (``hydro-iso tune``).
+
+The structure is the ``tuned`` preset's: PI on the error behind a notch, plus feedforward of the
+command with a lead (:class:`~hydro_iso.core.params.ControllerParams`, the filters of
+:func:`~hydro_iso.core.control.controller_tf`).  Everything is evaluated on the same sampled
+models the simulation runs (:func:`~hydro_iso.core.lti.plant_response`,
+:func:`~hydro_iso.core.lti.loop_from_plant`, :func:`~hydro_iso.core.lti.poles_from_matrices`),
+so the design and the simulation cannot drift.
+
+The set: multiplicative ranges on K_ce, K_Q, K_L and M (defaults: the issue's x[0.5, 1.5],
++-20 %, +-20 %, +-10 %).  The design points are the 3^4 = 81 grid corners (low, nominal, high of
+each) plus seeded interior samples.  The design maximises the worst-case isolation at the user's
+frequencies (the worst |T| over the set, normalised by each target's allowed |T|, minimised as a
+minimax) subject to every design point being stable (closed-loop poles) with
+min |1 + L| >= ``min_return_difference`` (0.5: GM >= 6 dB, PM >= 29 deg).  A fresh set of
+interior samples, not used in the design, checks the result.  When the targets are out of reach
+the same search is repeated at lower and higher margins: the trade-off table (worst-case
+isolation against min |1 + L|) is part of the result, not a silent compromise.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from hydro_iso.core.control import controller_tf, eval_poly
+from hydro_iso.core.lti import plant_response, poles_from_matrices, sensor_chain
+from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams, with_changes
+from hydro_iso.core.plant import LinearPlant
+
+FloatArray = np.ndarray
+
+#: uncertain parameter -> PlantParams field
+UNCERTAIN: dict[str, str] = {
+    "K_ce": "flow_pressure_coeff_m3_per_s_per_pa",
+    "K_Q": "flow_gain_m3_per_s_per_a",
+    "K_L": "load_stiffness_n_per_m",
+    "M": "mass_kg",
+}
+DEFAULT_SET: dict[str, tuple[float, float]] = {
+    "K_ce": (0.5, 1.5), "K_Q": (0.8, 1.2), "K_L": (0.8, 1.2), "M": (0.9, 1.1)}
+
+
+class TuneError(ValueError):
+    """Bad design input (unknown parameter, empty range, target out of [0, 100) %)."""
+
+
+def parse_uncertainty(text: str) -> dict[str, tuple[float, float]]:
+    """``"K_ce=0.5:1.5,K_Q=0.8:1.2"`` -> factor ranges; unnamed parameters keep the default."""
+    out = dict(DEFAULT_SET)
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        name, sep, rng = item.partition("=")
+        lo_s, sep2, hi_s = rng.partition(":")
+        if not sep or not sep2:
+            raise TuneError(f"uncertainty {item!r}: expected NAME=LO:HI (factors), e.g. "
+                            "K_ce=0.5:1.5")
+        if name not in UNCERTAIN:
+            raise TuneError(f"uncertainty {name!r}: unknown; known: {', '.join(UNCERTAIN)}")
+        try:
+            lo, hi = float(lo_s), float(hi_s)
+        except ValueError as err:
+            raise TuneError(f"uncertainty {item!r}: factors must be numbers") from err
+        if not (0.0 < lo <= 1.0 <= hi < 100.0):
+            raise TuneError(f"uncertainty {item!r}: need 0 < LO <= 1 <= HI < 100 (factors of "
+                            "the nominal value)")
+        out[name] = (lo, hi)
+    return out
+
+
+def design_points(nominal: PlantParams, ranges: Mapping[str, tuple[float, float]],
+                  n_interior: int, seed: int) -> list[dict[str, float]]:
+    """Factor dicts: the 3^n grid corners (nominal first), then ``n_interior`` uniform samples."""
+    names = list(ranges)
+    levels = [sorted({ranges[n][0], 1.0, ranges[n][1]}) for n in names]
+    pts = [dict(zip(names, combo, strict=True)) for combo in itertools.product(*levels)]
+    pts.sort(key=lambda d: any(v != 1.0 for v in d.values()))  # nominal first
+    rng = np.random.default_rng(seed)
+    for _ in range(n_interior):
+        pts.append({n: float(rng.uniform(*ranges[n])) for n in names})
+    return pts
+
+
+def perturbed(nominal: PlantParams, factors: Mapping[str, float]) -> PlantParams:
+    return with_changes(nominal, **{UNCERTAIN[k]: getattr(nominal, UNCERTAIN[k]) * v
+                                    for k, v in factors.items()})
+
+
+@dataclass(frozen=True)
+class PlantSet:
+    """Precomputed sampled responses of every design point (controller-independent)."""
+
+    nominal: PlantParams
+    factors: list[dict[str, float]]
+    rate_hz: float
+    grid_hz: FloatArray
+    target_hz: FloatArray
+    yi: FloatArray  # (P, F) stroke per ampere on the grid
+    yg_t: FloatArray  # (P, K) stroke per ground at the targets
+    yi_t: FloatArray  # (P, K)
+    uc_t: FloatArray  # (K,) command per ground at the targets
+    phi: FloatArray  # (P, n, n)
+    g_hold: FloatArray  # (P, n)
+
+    @staticmethod
+    def build(nominal: PlantParams, sensor: SensorParams, factors: list[dict[str, float]],
+              rate_hz: float, target_hz: Sequence[float], n_grid: int = 300) -> PlantSet:
+        grid = np.geomspace(0.5, 0.49 * rate_hz, n_grid)
+        tf = np.asarray(target_hz, dtype=float)
+        yi, ygt, yit, phis, gs = [], [], [], [], []
+        for fac in factors:
+            prm = perturbed(nominal, fac)
+            yi.append(plant_response(prm, rate_hz, grid).stroke_per_current_m_per_a)
+            pt = plant_response(prm, rate_hz, tf)
+            ygt.append(pt.stroke_per_ground)
+            yit.append(pt.stroke_per_current_m_per_a)
+            phi, g, _ = LinearPlant(prm, 1.0 / rate_hz).matrices
+            phis.append(phi)
+            gs.append(g)
+        return PlantSet(nominal, factors, rate_hz, grid, tf, np.array(yi), np.array(ygt),
+                        np.array(yit), sensor_chain(nominal, sensor, rate_hz, tf),
+                        np.array(phis), np.array(gs))
+
+
+@dataclass(frozen=True)
+class SetFigures:
+    """One controller over a plant set."""
+
+    stable: list[bool]
+    min_return_difference: list[float]  # per plant
+    abs_t: FloatArray  # (P, K) |T| at the target frequencies
+
+    @property
+    def all_stable(self) -> bool:
+        return all(self.stable)
+
+    @property
+    def worst_rd(self) -> float:
+        return float(min(self.min_return_difference))
+
+    @property
+    def worst_abs_t(self) -> FloatArray:
+        out: FloatArray = self.abs_t.max(axis=0)
+        return out
+
+
+def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True) -> SetFigures:
+    """Stability (closed-loop poles; all True when ``poles`` is False), min |1+L| and |T| at the
+    targets of ``ctrl`` on every plant of the set."""
+    dt = 1.0 / ps.rate_hz
+    (eb, ea), (fb, fa) = controller_tf(ctrl, dt)
+    prm = ps.nominal
+    ktp, drv = prm.transducer_v_per_m, prm.valve_driver_a_per_v
+
+    def parts(f: FloatArray) -> tuple[FloatArray, FloatArray]:
+        zinv = np.exp(-2j * math.pi * f * dt)
+        ce = eval_poly(eb, zinv) / eval_poly(ea, zinv)
+        cff = eval_poly(fb, zinv) / eval_poly(fa, zinv)
+        return drv * zinv * ce, drv * zinv * cff
+
+    dce, _ = parts(ps.grid_hz)
+    loop = ps.yi * (dce * ktp)[None, :]
+    rd = np.abs(1.0 + loop).min(axis=1)
+    dce_t, dff_t = parts(ps.target_hz)
+    y = (ps.yg_t + ps.yi_t * (dce_t + dff_t)[None, :] * ps.uc_t[None, :]) / (
+        1.0 + ps.yi_t * (dce_t * ktp)[None, :])
+    if poles:
+        z = poles_from_matrices(ps.phi, ps.g_hold, ktp, drv, eb, ea)
+        stable = (np.abs(z).max(axis=1) < 1.0 - 1e-9).tolist()
+    else:
+        stable = [True] * len(ps.factors)
+    return SetFigures(stable, rd.tolist(), np.abs(y + 1.0))
+
+
+# design variables: (name, lower, upper, log-scaled)
+VARIABLES: tuple[tuple[str, float, float, bool], ...] = (
+    ("kp", 0.01, 3.0, True),
+    ("ki_per_s", 300.0, 1.0e5, True),
+    ("notch_hz", 60.0, 400.0, True),
+    ("notch_width_hz", 10.0, 400.0, True),
+    ("notch_depth", 0.0, 1.0, False),
+    ("feedforward_gain", 0.0, 250.0, False),
+    ("feedforward_lead_s", 0.0, 2.5e-3, False),
+)
+
+
+def _bounds(rate_hz: float) -> list[tuple[float, float]]:
+    out = []
+    for name, lo, hi, log in VARIABLES:
+        if name == "notch_hz":
+            hi = min(hi, 0.45 * rate_hz)
+        out.append((math.log(lo), math.log(hi)) if log else (lo, hi))
+    return out
+
+
+def to_params(x: Sequence[float] | FloatArray, base: ControllerParams) -> ControllerParams:
+    vals = {}
+    for (name, _, _, log), v in zip(VARIABLES, x, strict=True):
+        vals[name] = float(math.exp(v)) if log else float(v)
+    return replace(base, **vals)
+
+
+def from_params(ctrl: ControllerParams, rate_hz: float) -> FloatArray:
+    x = []
+    for (name, _, _, log), (lo, hi) in zip(VARIABLES, _bounds(rate_hz), strict=True):
+        v = getattr(ctrl, name)
+        v = math.log(max(v, 1e-12)) if log else v
+        x.append(min(max(v, lo), hi))
+    return np.array(x)
+
+
+@dataclass(frozen=True)
+class Design:
+    ctrl: ControllerParams
+    min_return_difference: float  # the constraint used
+    feasible: bool  # margin met at every design point (and all stable)
+    worst_rd: float
+    worst_iso_pct: dict[str, float]  # per target frequency, over the design points
+    nominal_iso_pct: dict[str, float]
+    score: float  # max_k worst |T_k| / allowed |T_k| (<= 1: every target met)
+
+
+def _cost(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray, rd_min: float) -> float:
+    """Lexicographic: a design short of the margin costs 100 + 1000 x the shortfall, an
+    unstable one 100 + 10 per unstable plant; a feasible one the sum over the targets of the log
+    excess of the worst |T| over the allowed |T| (zero when every target is met, a balanced
+    compromise when not) plus a small pull towards more isolation beyond the targets."""
+    figs = evaluate(ctrl, ps, poles=False)
+    short = rd_min + RD_SLACK - figs.worst_rd
+    if short > 0.0:
+        return 100.0 + 1000.0 * short
+    figs = evaluate(ctrl, ps)
+    unstable = sum(1 for s in figs.stable if not s)
+    if unstable:
+        return 100.0 + 10.0 * unstable
+    ratio = figs.worst_abs_t / allowed
+    excess = float(np.sum(np.log(np.maximum(ratio, 1.0))))
+    return excess + 0.01 * float(np.sum(np.log(np.maximum(ratio, 1e-6))))
+
+
+#: designs aim this far inside the margin constraint so the result meets it strictly
+RD_SLACK = 0.002
+
+
+#: differential-evolution population (the starting controller is one member)
+POPULATION = 24
+
+
+def _design(ps: PlantSet, base: ControllerParams, starts: list[FloatArray], allowed: FloatArray,
+            rd_min: float, seed: int, maxiter: int, maxfev: int = 800) -> Design:
+    bounds = _bounds(ps.rate_hz)
+
+    def f(x: FloatArray) -> float:
+        try:
+            ctrl = to_params(x, base)
+        except ValueError:  # a parameter outside its schema range (e.g. notch at Nyquist)
+            return 1e6
+        return _cost(ctrl, ps, allowed, rd_min)
+
+    pop = np.array(starts)
+    if maxiter > 0:
+        rng = np.random.default_rng(seed)
+        extra = POPULATION - len(starts)
+        if extra > 0:
+            lo, hi = np.array(bounds).T
+            pop = np.vstack([pop, lo + (hi - lo) * rng.uniform(size=(extra, len(bounds)))])
+        res = scipy.optimize.differential_evolution(
+            f, bounds, init=pop, maxiter=maxiter, seed=seed, polish=False, tol=1e-6,
+            mutation=(0.4, 0.9), recombination=0.8)
+        x0 = res.x
+    else:
+        x0 = min(starts, key=f)
+    nm = scipy.optimize.minimize(f, x0, method="Nelder-Mead",
+                                 options={"maxfev": maxfev, "xatol": 1e-5, "fatol": 1e-7})
+    x = nm.x if nm.fun <= f(x0) else x0
+    x = np.clip(x, *np.array(bounds).T)
+    ctrl = to_params(x, base)
+    return summarize_design(ctrl, ps, allowed, rd_min)
+
+
+def summarize_design(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray,
+                     rd_min: float) -> Design:
+    figs = evaluate(ctrl, ps)
+    keys = [f"{f:g}" for f in ps.target_hz]
+    worst = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.worst_abs_t, strict=True)}
+    nom = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.abs_t[0], strict=True)}
+    return Design(ctrl, rd_min, figs.all_stable and figs.worst_rd >= rd_min - 1e-9,
+                  figs.worst_rd, worst, nom, float(np.max(figs.worst_abs_t / allowed)))
+
+
+@dataclass
+class TuneResult:
+    design: Design
+    targets_pct: dict[str, float]
+    targets_met: bool
+    uncertainty: dict[str, tuple[float, float]]
+    rate_hz: float
+    design_points: int
+    check: dict[str, Any]  # the design checked on fresh interior samples
+    baseline: dict[str, Any]  # the starting controller over the same set
+    tradeoff: list[dict[str, Any]] = field(default_factory=list)
+    verdict: str = ""
+    seconds: float = 0.0  # wall time
+    cpu_seconds: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["design"]["ctrl"] = asdict(self.design.ctrl)
+        return d
+
+
+def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
+         rate_hz: float, target_hz: Sequence[float] = (5.0, 20.0),
+         target_pct: Sequence[float] = (90.0, 60.0),
+         uncertainty: Mapping[str, tuple[float, float]] | None = None,
+         min_return_difference: float = 0.5, n_interior: int = 20, n_check: int = 200,
+         seed: int = 1, maxiter: int = 30,
+         tradeoff_margins: Sequence[float] = (0.3, 0.4, 0.6)) -> TuneResult:
+    """The worst-case design; ``base`` is the starting point (and supplies the fixed fields:
+    derivative gain and filter, output limit).  Raises :class:`TuneError` on bad input."""
+    t0, c0 = time.monotonic(), time.process_time()
+    if len(target_hz) != len(target_pct) or not target_hz:
+        raise TuneError("give one isolation target per frequency")
+    for f, p in zip(target_hz, target_pct, strict=True):
+        if not 0.0 < f < 0.49 * rate_hz:
+            raise TuneError(f"target frequency {f:g} Hz must be in (0, {0.49 * rate_hz:g}) Hz")
+        if not 0.0 <= p < 100.0:
+            raise TuneError(f"isolation target {p:g} % must be in [0, 100)")
+    if not 0.0 < min_return_difference < 1.0:
+        raise TuneError(f"min |1+L| = {min_return_difference:g} must be in (0, 1)")
+    ranges = dict(uncertainty or DEFAULT_SET)
+    base = with_changes(base, control_rate_hz=rate_hz)
+    pts = design_points(nominal, ranges, n_interior, seed)
+    ps = PlantSet.build(nominal, sensor, pts, rate_hz, target_hz)
+    allowed = 1.0 - np.asarray(target_pct, dtype=float) / 100.0
+    x_base = from_params(base, rate_hz)
+    baseline = summarize_design(base, ps, allowed, min_return_difference)
+    design = _design(ps, base, [x_base], allowed, min_return_difference, seed, maxiter)
+    keys = [f"{f:g}" for f in target_hz]
+    met = design.feasible and design.score <= 1.0 + 1e-9
+    # check on fresh interior samples (seed + 1): not used by the search
+    chk_pts = design_points(nominal, ranges, n_check, seed + 1)[3 ** len(ranges):]
+    chk = evaluate(design.ctrl, PlantSet.build(nominal, sensor, chk_pts, rate_hz, target_hz))
+    check = {"samples": len(chk_pts), "all_stable": chk.all_stable, "worst_rd": chk.worst_rd,
+             "worst_iso_pct": {k: float(100 * (1 - t))
+                               for k, t in zip(keys, chk.worst_abs_t, strict=True)}}
+    tradeoff: list[dict[str, Any]] = []
+    for rd in sorted({*tradeoff_margins, min_return_difference}):
+        if rd == min_return_difference:
+            d = design
+        else:
+            d = _design(ps, base, [from_params(design.ctrl, rate_hz), x_base], allowed, rd,
+                        seed, maxiter // 3, 300)
+        tradeoff.append({"min_return_difference": rd, "feasible": d.feasible,
+                         "worst_rd": d.worst_rd, "worst_iso_pct": d.worst_iso_pct,
+                         "nominal_iso_pct": d.nominal_iso_pct})
+    if met:
+        verdict = (f"every target met at every design point with min|1+L| >= "
+                   f"{min_return_difference:g}")
+    elif not design.feasible:
+        verdict = (f"INFEASIBLE: no controller of this structure keeps min|1+L| >= "
+                   f"{min_return_difference:g} at every design point (best "
+                   f"{design.worst_rd:.3f}); see the trade-off")
+    else:
+        short = [f"{k} Hz: worst {design.worst_iso_pct[k]:.1f} % < {p:g} %"
+                 for k, p in zip(keys, target_pct, strict=True)
+                 if design.worst_iso_pct[k] < p - 1e-9]
+        verdict = (f"margin met, targets NOT all reachable over the set ({'; '.join(short)}); "
+                   "the trade-off shows what a smaller margin would buy")
+    return TuneResult(design, dict(zip(keys, map(float, target_pct), strict=True)), met,
+                      ranges, rate_hz, len(pts), check,
+                      {"worst_rd": baseline.worst_rd, "worst_iso_pct": baseline.worst_iso_pct,
+                       "nominal_iso_pct": baseline.nominal_iso_pct,
+                       "stable_everywhere": all(evaluate(base, ps).stable)},
+                      tradeoff, verdict, time.monotonic() - t0, time.process_time() - c0)
