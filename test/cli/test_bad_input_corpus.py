@@ -54,6 +54,7 @@ FILES: dict[str, bytes] = {
     "ctrl_no_params.yaml": b"controller:\n  ros_parameters:\n    kp: 0.3\n",
     "config_typo.yaml": b"plant:\n  ros__parameters:\n    mass: 3.0\n",
     "fake.mcap": bytes(range(256)) * 4,
+    "fake.db3": bytes(range(256)) * 16,
 }
 BAD_CASES = ["binary.yaml", "random.bin", "empty.yaml", "list.yaml", "text.yaml",
              "broken.yaml", *(f for f in FILES if f.startswith("case_"))]
@@ -117,6 +118,10 @@ CORPUS: list[tuple[list[str], str]] = [
     (["bag", "info", "fake.mcap"], "fake.mcap"),
     (["bag", "info", "empty_dir"], "not a bag"),
     (["bag", "info", "bad_meta"], "metadata.yaml"),
+    (["bag", "info", "fake.db3"], "not a readable SQLite3 database"),
+    (["bag", "info", "other.db3"], "not a rosbag2 SQLite3 file"),
+    (["analyze", "fake.db3"], "fake.db3"),
+    (["play", "other.db3"], "not a rosbag2 SQLite3 file"),
     (["bag", "info", "--json", "no_such_bag"], "no such file"),
     (["bag", "recover", "no_such_bag"], "no_such_bag"),
     (["bag", "frobnicate", "x"], "invalid choice"),
@@ -157,6 +162,12 @@ def work(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     bad.mkdir()
     shutil.copy(next(RECORDED.glob("*.mcap")), bad)
     (bad / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: [\n")
+    import sqlite3
+
+    con = sqlite3.connect(tmp_path / "other.db3")  # a database, not a bag
+    con.execute("CREATE TABLE things (a INTEGER)")
+    con.commit()
+    con.close()
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("ROS_DOMAIN_ID", "59")  # never used: no case gets as far as ROS
     return tmp_path
