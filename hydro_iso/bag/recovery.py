@@ -207,8 +207,10 @@ def recover(bag_dir: str | Path, *, keep_partial: bool = True) -> RecoveryReport
     if not bag.is_dir():
         raise BagReadError(bag, "not a bag directory")
     paths = _storage_files(bag)
+    if not paths and any(bag.glob("*.db3")):
+        return _recover_db3(bag)
     if not paths:
-        raise BagReadError(bag, "no .mcap file to recover")
+        raise BagReadError(bag, "no .mcap or .db3 file to recover")
     old: BagMetadata | None = None
     if (bag / METADATA_FILE).exists():
         try:
@@ -262,3 +264,52 @@ def recover(bag_dir: str | Path, *, keep_partial: bool = True) -> RecoveryReport
         raise BagWriteError(bag, f"cannot write {METADATA_FILE} ({err.strerror or err})"
                             ) from err
     return RecoveryReport(bag, tuple(results), metadata)
+
+
+def _recover_db3(bag: Path) -> RecoveryReport:
+    """A SQLite3 bag: the files are kept as they are (SQLite's own journal makes a killed
+    recorder's file readable, its ``-wal`` included); ``metadata.yaml`` is written from what
+    they hold, as ``ros2 bag reindex`` does."""
+    from hydro_iso.bag.reader import BagReader
+    from hydro_iso.bag.sqlite import Db3File
+
+    old: BagMetadata | None = None
+    if (bag / METADATA_FILE).exists():
+        try:
+            old = read_metadata(bag)
+        except BagReadError:
+            old = None
+    (bag / METADATA_FILE).unlink(missing_ok=True)  # the files decide which files there are
+    try:
+        with BagReader(bag) as reader:
+            storage = [f for f in reader._storage if isinstance(f, Db3File)]
+            metadata = BagMetadata(
+                duration_ns=reader.duration_ns,
+                starting_time_ns=reader.start_ns if reader.message_count
+                else NO_MESSAGES_START_NS,
+                message_count=reader.message_count,
+                topics=tuple(
+                    TopicInfo(name=t.name, type=t.type,
+                              serialization_format=t.serialization_format,
+                              offered_qos_profiles=t.offered_qos_profiles,
+                              type_description_hash=t.type_hash, message_count=t.message_count)
+                    for t in reader.topics.values()),
+                relative_file_paths=tuple(f.path.name for f in storage),
+                files=tuple(FileInfo(f.path.name, f.start_ns, f.end_ns - f.start_ns,
+                                     f.message_count) for f in storage),
+                storage_identifier="sqlite3",
+                custom_data=dict(old.custom_data) if old else {},
+                ros_distro=old.ros_distro if old and old.ros_distro else "jazzy",
+            )
+    except BaseException:
+        if old is not None:  # leave the bag as it was
+            write_metadata(bag, old)
+        raise
+    try:
+        write_metadata(bag, metadata)
+    except OSError as err:
+        bag.joinpath(f".{METADATA_FILE}.tmp").unlink(missing_ok=True)
+        raise BagWriteError(bag, f"cannot write {METADATA_FILE} ({err.strerror or err})"
+                            ) from err
+    return RecoveryReport(bag, tuple(FileRecovery(f.path, f.message_count, False)
+                                     for f in storage), metadata)

@@ -362,3 +362,32 @@ def test_db3_with_pending_wal_reads_the_wal_too(tmp_path: Path) -> None:
         assert r.topics["/topic"].message_count == 15
         assert sum(1 for m in r.messages(["/topic"])) == 15
         assert r.warnings and "says 20 messages, the storage files hold 25" in r.warnings[0]
+
+
+def test_recover_sqlite3_bag_writes_metadata_from_the_data(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``bag recover`` on a .db3 bag (``ros2 bag record`` killed: no metadata.yaml, or a
+    stale one): metadata.yaml from what the files hold, as ``ros2 bag reindex`` does."""
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "wbag"
+    shutil.copytree(SQLITE / "wbag", bag)
+    (bag / "metadata.yaml").unlink()
+    files_before = {p.name: p.read_bytes() for p in bag.iterdir()}
+    rep = json.loads(_main_out(capsys, ["bag", "recover", str(bag), "--json"]))
+    assert rep["messages"] == 6074 and not any(f["rewritten"] for f in rep["files"])
+    assert {p.name: p.read_bytes() for p in bag.iterdir() if p.suffix == ".db3"} == \
+        files_before  # the storage files are not touched
+    meta = read_metadata(bag)
+    assert meta.storage_identifier == "sqlite3" and meta.message_count == 6074
+    assert (meta.starting_time_ns, meta.duration_ns) == (1000, 1998)
+    assert [f.path for f in meta.files] == [f"wbag_{i}.db3" for i in range(5)]
+    with BagReader(bag) as r:
+        assert r.warnings == []
+    with Reader(bag) as r:  # an independent reader takes the new metadata.yaml
+        assert Counter(c.topic for c, _t, _d in r.messages()) == sql_counts(bag)
+
+
+def _main_out(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    assert main(argv) == 0
+    return capsys.readouterr().out
