@@ -54,6 +54,8 @@ README = REPO / "README.md"
 LOOP_NODES = ("ground_emulator", "plant", "controller")
 #: The ground emulator logs this once it has the first /joint_states sample: the motion's t = 0.
 MOTION_STARTED = "ground motion starts"
+#: start-up allowance per step: 4 Python processes starting at once on a loaded 2-core machine
+START_TIMEOUT_S = 60.0
 CASE = "case2"  # the ground emulator's default case (no `case` in the README's files)
 #: node -> environment assignments written before ``ros2 run`` on its README line
 README_ENV: dict[str, dict[str, str]] = {}
@@ -153,18 +155,19 @@ def run_loop(work: Path, domain: int, order: Sequence[str], gaps_s: Sequence[flo
         rec = processes.start("recorder", [*processes.executable("hydro_iso_recorder"),
                                            str(run.bag)], work, env)
         started["recorder"] = rec
-        time.sleep(1.0)  # a user starts the recorder, sees it is up, then starts the loop
-        if not rec.running():
-            run.error = f"recorder exited: {rec.output()}"
+        # a user starts the recorder, sees it is up (it records its own node's topics at
+        # once), then starts the loop
+        if not wait_for_text(rec, "recording /", START_TIMEOUT_S):
+            run.error = f"recorder not up within {START_TIMEOUT_S:g} s: {rec.output()}"
             return run
         for i, name in enumerate(order):
             started[name] = processes.start(name, commands[name], work,
                                             {**env, **README_ENV.get(name, {})})
             if i < len(gaps_s):
                 time.sleep(gaps_s[i])
-        if not wait_for_text(started["ground_emulator"], MOTION_STARTED, 30.0):
-            run.error = (f"the ground motion did not start within 30 s (no {MOTION_STARTED!r} "
-                         "from the ground emulator)")
+        if not wait_for_text(started["ground_emulator"], MOTION_STARTED, START_TIMEOUT_S):
+            run.error = (f"the ground motion did not start within {START_TIMEOUT_S:g} s (no "
+                         f"{MOTION_STARTED!r} from the ground emulator)")
             return run
         run.motion_seen_ns = time.time_ns()
         t_end = time.monotonic() + loop_s
