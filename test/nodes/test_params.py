@@ -54,7 +54,7 @@ def test_live_gain_change_is_bumpless(controller: Any, executor: Any, spin: Any)
     node, client = controller
     step = node.step
     for k in range(50):  # give the PID some history
-        step.update(0.05 * (k % 7 - 3), 1e-7 * k)
+        step.pid.update(0.05 * (k % 7 - 3), 1e-7 * k)
     reference = copy.deepcopy(step.pid)
     result = set_remote(executor, client, spin, "kp", 0.5)
     assert result.successful, result.reason
