@@ -7,11 +7,19 @@ machine load; ratios are against the baseline measured here):
 * ``baseline``: the floor of this stack. Raw rclpy ping-pong round trip between two processes
   (std_msgs/Header, EventsExecutor, SCHED_FIFO as the nodes) and the latency of a 1 kHz
   publisher (deadline thread) to a subscriber in another process; publish() cost; CPU.
-* ``realtime_1khz`` / ``realtime_2khz``: ``hydro-iso run case2`` (three node processes plus
-  the recorder); the 2 kHz run uses the ``tuned_2khz`` controller.  Wakeup latency and
-  on-time cycles of the plant's deadline loop, e2e latency (sample deadline -> answering
-  command at the plant), recorder drops, CPU per process.
-* ``lockstep``: steps/s (and x real time) across processes and with all nodes in one process.
+* ``realtime_1khz`` / ``realtime_2khz``: ``hydro-iso run case2`` for ``--seconds`` (three node
+  processes plus the recorder); the 2 kHz run uses the ``tuned_2khz`` controller.  Wakeup
+  latency and on-time cycles of the plant's deadline loop, e2e latency (sample deadline ->
+  answering command at the plant), recorder drops, CPU per process, and what the physics
+  sees: the plant's watchdog trips, the isolation against the offline run of the same ground,
+  controller, plant and rate (``core.loop.simulate``), and ``injected_band_ratio``: the
+  machine's RMS velocity in the 63-400 Hz one-third-octave bands over the same in a lockstep
+  run of the same case (run here), both over the case's steady-state window.
+* ``lockstep``: steps/s (and x real time) across processes (median of two runs) and with all
+  nodes in one process.
+* ``lockstep_recorded``: the same across processes with the recorder (median of two runs),
+  its ratio to ``lockstep`` and the messages it lost (sequence gaps plus loop messages
+  missing from the bag).
 * ``offline``: ``bench/bench_offline.py`` (nonlinear loop x real time, ratio to Radau).
 * ``recorder``: ``bench/bench_recorder.py`` ramp: highest msg/s recorded without drops.
 
@@ -73,13 +81,25 @@ class Target:
 
 
 TARGETS = (
+    Target("realtime_1khz", "watchdog_trips", "<=", 0.0, "plant watchdog trips"),
+    Target("realtime_1khz", "isolation_shortfall_pct", "<=", 1.0,
+           "offline isolation - realtime isolation [points]"),
+    Target("realtime_1khz", "injected_band_ratio", "<=", 2.0,
+           "63-400 Hz machine velocity, realtime / lockstep"),
     Target("realtime_1khz", "on_time_pct", ">=", 99.9, "plant cycles woken within one period"),
     Target("realtime_1khz", "wakeup_p99_us", "<=", 300.0, "plant wakeup latency p99"),
     Target("realtime_1khz", "e2e_p99_us", "<=", 1000.0, "sample -> command at the plant p99"),
     Target("realtime_1khz", "recorder_drops", "<=", 0.0, "messages the recorder lost"),
     Target("realtime_1khz", "cpu_pct.total", "<=", 100.0, "CPU of all processes, % of a core"),
-    Target("realtime_2khz", "on_time_pct", ">=", 99.0, "plant cycles woken within one period"),
+    Target("realtime_2khz", "watchdog_trips", "<=", 0.0, "plant watchdog trips"),
+    Target("realtime_2khz", "recorder_drops", "<=", 0.0, "messages the recorder lost"),
+    Target("realtime_2khz", "isolation_shortfall_pct", "<=", 3.0,
+           "offline isolation - realtime isolation [points]"),
+    Target("realtime_2khz", "on_time_pct", ">=", 99.5, "plant cycles woken within one period"),
     Target("lockstep", "processes_x_realtime", ">=", 3.0, "three node processes"),
+    Target("lockstep_recorded", "ratio_to_unrecorded", ">=", 0.8,
+           "steps/s with the recorder / without"),
+    Target("lockstep_recorded", "drops", "<=", 0.0, "messages the recorder lost"),
     Target("lockstep", "one_process_x_realtime", ">=", 10.0, "all nodes on one executor"),
     Target("offline", "nonlinear_x_realtime", ">=", 100.0, "nonlinear closed loop, 1 kHz"),
     Target("recorder", "max_sustained_msg_per_s", ">=", 14000.0,
@@ -345,23 +365,84 @@ def _bag_drops(bag: Path) -> int:
         return int(custom.get("hydro_iso.dropped_messages", "-1"))
 
 
+def _loop_run(mode: str, rate_hz: float, controller: str, seconds: float, domain: int,
+              work: Path, record: Path | None = None,
+              env: dict[str, str] | None = None) -> Any:
+    """``hydro-iso run case2`` (a :class:`~hydro_iso.cli.run.RunOutcome`); logs kept in
+    ``work``."""
+    from dataclasses import replace
+
+    from hydro_iso.cli.run import RunOptions, run_closed_loop
+
+    out = run_closed_loop(RunOptions(
+        "case2", mode, duration_s=seconds, rate_hz=rate_hz,  # type: ignore[arg-type]
+        controller=controller, record=record, work_dir=work,
+        env={**(env or {}), "ROS_DOMAIN_ID": str(domain),
+             "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}))  # scheduling: the nodes' roles
+    if out.error and out.error.startswith("plant exited early (0)") and out.summary is not None:
+        # run_closed_loop's poll can see the plant gone between its two checks after a
+        # complete run (exit 0, every sample logged): not a failure
+        out = replace(out, error=None)
+    return out
+
+
+def _steady_machine_velocity(work: Path, steady_start_s: float, end_s: float,
+                             rate_hz: float) -> Any:
+    """The plant's logged absolute machine velocity [m/s] on the sample grid of
+    ``[steady_start_s, end_s)``.  A realtime plant that skipped samples after an overrun
+    logged no row for them (and more rows later): those grid points are interpolated
+    linearly, so the record stays uniformly sampled for the spectrum."""
+    import numpy as np
+
+    from hydro_iso.nodes.runlog import load_log
+
+    cols, _ = load_log(work / "plant.npz")
+    k = np.rint(cols["t_s"] * rate_hz).astype(np.int64)
+    grid = np.arange(round(steady_start_s * rate_hz), round(end_s * rate_hz))
+    return np.interp(grid, k, cols["machine_velocity_m_s"])
+
+
+def _isolation(summary: Any) -> float:
+    value = getattr(summary, "isolation_pct", None) if summary is not None else None
+    return float(value) if isinstance(value, (int, float)) else math.nan
+
+
 def bench_realtime(rate_hz: float, controller: str, seconds: float, domain: int,
                    env: dict[str, str] | None = None) -> dict[str, Any]:
-    """``hydro-iso run case2`` at ``rate_hz`` with the recorder; the timing figures."""
-    from hydro_iso.cli.run import RunOptions, run_closed_loop
+    """``hydro-iso run case2`` at ``rate_hz`` with the recorder, then the same case in
+    lockstep (no recorder) as the exact reference; the timing and physics figures."""
+    from hydro_iso.analysis.spectra import INJECTED_BAND_HZ, injected_band_ratio
+    from hydro_iso.config import load_case
 
     with tempfile.TemporaryDirectory(prefix="hydro-iso-bench-") as tmp:
         bag = Path(tmp) / "bag"
-        opts = RunOptions("case2", "realtime", duration_s=seconds, rate_hz=rate_hz,
-                          controller=controller, record=bag, work_dir=Path(tmp) / "work",
-                          env={**(env or {}), "ROS_DOMAIN_ID": str(domain),
-                               "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
-                          rt_priority=RT_PRIORITY)
-        out = run_closed_loop(opts)
+        out = _loop_run("realtime", rate_hz, controller, seconds, domain, Path(tmp) / "rt",
+                        record=bag, env=env)
+        ref = _loop_run("lockstep", rate_hz, controller, seconds, domain, Path(tmp) / "ls",
+                        env=env)
         t = out.timing
+        iso = _isolation(out.summary)
+        offline = _isolation(out.offline)
+        steady = load_case("case2", seconds).steady_start_s
+        injected: float = math.nan
+        injected_error = None
+        try:
+            v_rt = _steady_machine_velocity(Path(tmp) / "rt", steady, seconds, rate_hz)
+            v_ls = _steady_machine_velocity(Path(tmp) / "ls", steady, seconds, rate_hz)
+            injected = injected_band_ratio(v_rt, v_ls, rate_hz)
+        except (OSError, KeyError, ValueError) as err:
+            injected_error = f"injected_band_ratio: {err}"
+        errors = [e.splitlines()[0] for e in (out.error, ref.error, injected_error) if e]
         res: dict[str, Any] = {
             "rate_hz": rate_hz, "controller": controller, "seconds": seconds,
             "samples": t.get("samples", 0.0),
+            "watchdog_trips": t.get("watchdog_trips", math.nan),
+            "isolation_pct": iso,
+            "offline_isolation_pct": offline,
+            "isolation_shortfall_pct": offline - iso,
+            "lockstep_isolation_pct": _isolation(ref.summary),
+            "injected_band_ratio": injected,
+            "injected_band_hz": list(INJECTED_BAND_HZ),
             "on_time_pct": t.get("on_time_pct", math.nan),
             "wakeup_p50_us": t.get("wakeup_p50_us", math.nan),
             "wakeup_p99_us": t.get("wakeup_p99_us", math.nan),
@@ -371,12 +452,11 @@ def bench_realtime(rate_hz: float, controller: str, seconds: float, domain: int,
             "e2e_p50_us": t.get("e2e_p50_us", math.nan),
             "e2e_p99_us": t.get("e2e_p99_us", math.nan),
             "e2e_max_us": t.get("e2e_max_us", math.nan),
-            "watchdog_trips": t.get("watchdog_trips", math.nan),
             "page_faults_minor": t.get("minor_faults", math.nan),
-            "isolation_pct": out.summary.isolation_pct if out.summary else math.nan,
             "recorder_drops": _bag_drops(bag) if bag.is_dir() else -1,
             "cpu_pct": {**out.cpu_pct, "total": sum(out.cpu_pct.values())},
-            "error": out.error.splitlines()[0] if out.error else None,
+            "lockstep_reference_steps_per_s": ref.timing.get("lockstep_steps_per_s", math.nan),
+            "error": "; ".join(errors) if errors else None,
         }
         if bag.is_dir():
             nodes = _diagnostics_by_node(bag)
@@ -439,19 +519,84 @@ def _lockstep_in_process(seconds: float, domain: int) -> float:
         ctx.try_shutdown()
 
 
-def bench_lockstep(seconds: float, domain: int) -> dict[str, Any]:
-    from hydro_iso.cli.run import RunOptions, run_closed_loop
+LOCKSTEP_RUNS = 2  # runs per lockstep figure (median): one run varies by ~20 % on a busy box
 
+
+def _median(values: list[float]) -> float:
+    finite = sorted(v for v in values if math.isfinite(v))
+    if not finite:
+        return math.nan
+    mid = len(finite) // 2
+    return finite[mid] if len(finite) % 2 else 0.5 * (finite[mid - 1] + finite[mid])
+
+
+def _lockstep_processes(seconds: float, domain: int, record: bool
+                        ) -> tuple[float, list[str], dict[str, Any]]:
+    """One lockstep run across processes: (steps/s, errors, recording figures)."""
+    rate = 1000.0
     with tempfile.TemporaryDirectory(prefix="hydro-iso-bench-") as tmp:
-        out = run_closed_loop(RunOptions(
-            "case2", "lockstep", duration_s=seconds, work_dir=Path(tmp),
-            env={"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}))
-    procs = float(out.timing.get("lockstep_steps_per_s", math.nan))
+        bag = Path(tmp) / "bag" if record else None
+        out = _loop_run("lockstep", rate, "tuned", seconds, domain, Path(tmp) / "work",
+                        record=bag)
+        steps = float(out.timing.get("lockstep_steps_per_s", math.nan))
+        errors = [out.error.splitlines()[0]] if out.error else []
+        rec: dict[str, Any] = {}
+        if bag is not None:
+            if bag.is_dir():
+                rec = _recorded_loop_messages(bag, round(seconds * rate))
+            else:
+                errors.append("no bag recorded")
+    return steps, errors, rec
+
+
+def _recorded_loop_messages(bag: Path, samples: int) -> dict[str, Any]:
+    """What the recorder lost of a lockstep run of ``samples`` steps: sequence gaps (the
+    recorder's own count) plus loop messages missing from the bag (every loop topic carries
+    at least one message per step; a loss at the end leaves no gap)."""
+    from hydro_iso import contract
+    from hydro_iso.bag.reader import BagReader
+
+    loop_topics = [t.name for t in contract.ALL_TOPICS if t is not contract.DIAGNOSTICS]
+    with BagReader(bag) as r:
+        counts = {name: (r.topics[name].message_count if name in r.topics else 0)
+                  for name in [*loop_topics, "/clock"]}
+        gaps = int((r.metadata.custom_data if r.metadata else {}).get(
+            "hydro_iso.dropped_messages", "0"))
+    missing = sum(max(0, samples - n) for n in counts.values())
+    return {"gaps": gaps, "missing": missing, "drops": gaps + missing,
+            "messages": sum(counts.values())}
+
+
+def bench_lockstep(seconds: float, domain: int, n_runs: int = LOCKSTEP_RUNS) -> dict[str, Any]:
+    runs = [_lockstep_processes(seconds, domain, record=False) for _ in range(n_runs)]
+    procs = _median([r[0] for r in runs])
     one = _lockstep_in_process(seconds, domain)
+    errors = [e for r in runs for e in r[1]]
     return {"seconds": seconds, "processes_steps_per_s": procs,
+            "processes_runs_steps_per_s": [r[0] for r in runs],
             "processes_x_realtime": procs / 1000.0, "one_process_steps_per_s": one,
             "one_process_x_realtime": one / 1000.0,
-            "error": out.error.splitlines()[0] if out.error else None}
+            "error": errors[0] if errors else None}
+
+
+def bench_lockstep_recorded(seconds: float, domain: int, unrecorded_steps_per_s: float | None,
+                            n_runs: int = LOCKSTEP_RUNS) -> dict[str, Any]:
+    """Lockstep across processes with the recorder: steps/s, its ratio to the same without
+    (the ``lockstep`` section's figure, or runs made here) and the messages lost."""
+    runs = [_lockstep_processes(seconds, domain, record=True) for _ in range(n_runs)]
+    if unrecorded_steps_per_s is None or not math.isfinite(unrecorded_steps_per_s):
+        unrecorded_steps_per_s = _median([
+            _lockstep_processes(seconds, domain, record=False)[0] for _ in range(n_runs)])
+    steps = _median([r[0] for r in runs])
+    errors = [e for r in runs for e in r[1]]
+    figures = [r[2] for r in runs]
+    return {"seconds": seconds, "steps_per_s": steps,
+            "runs_steps_per_s": [r[0] for r in runs],
+            "unrecorded_steps_per_s": unrecorded_steps_per_s,
+            "ratio_to_unrecorded": steps / unrecorded_steps_per_s,
+            "drops": sum(f.get("drops", 0) for f in figures) if figures else -1,
+            "messages": sum(f.get("messages", 0) for f in figures),
+            "runs": figures, "error": errors[0] if errors else None}
 
 
 # -- offline, recorder (the bench/ scripts) ------------------------------------------------------
@@ -505,20 +650,30 @@ def machine_load() -> dict[str, Any]:
             "cpus": os.cpu_count()}
 
 
+SECTIONS = ("baseline", "realtime_1khz", "realtime_2khz", "lockstep", "lockstep_recorded",
+            "offline", "recorder")
+DEFAULT_SECONDS = 30.0  # realtime sections: the steady window then holds ~28 1-s Welch segments
+
+
 def run_bench(quick: bool, domain: int, only: list[str] | None = None,
-              log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """All sections (or ``only`` these); the result dict printed by ``hydro-iso bench``."""
-    rt_s = 3.0 if quick else 20.0
+              log: Callable[[str], None] | None = None,
+              seconds: float | None = None) -> dict[str, Any]:
+    """All sections (or ``only`` these); the result dict printed by ``hydro-iso bench``.
+    ``seconds``: length of the realtime sections (default 3 with ``quick``, else 30)."""
+    rt_s = seconds if seconds is not None else (3.0 if quick else DEFAULT_SECONDS)
+    ls_s, ls_runs = (0.5, 1) if quick else (5.0, LOCKSTEP_RUNS)
+    results: dict[str, Any] = {"quick": quick, "seconds": rt_s, "load_before": machine_load()}
     sections: dict[str, Callable[[], dict[str, Any]]] = {
         "baseline": lambda: bench_baseline(1.0 if quick else 5.0, domain),
         "realtime_1khz": lambda: bench_realtime(1000.0, "tuned", rt_s, domain),
         "realtime_2khz": lambda: bench_realtime(2000.0, "tuned_2khz", rt_s, domain),
-        "lockstep": lambda: bench_lockstep(0.5 if quick else 5.0, domain),
+        "lockstep": lambda: bench_lockstep(ls_s, domain, ls_runs),
+        "lockstep_recorded": lambda: bench_lockstep_recorded(
+            ls_s, domain, results.get("lockstep", {}).get("processes_steps_per_s"), ls_runs),
         "offline": lambda: bench_offline(1.0 if quick else 10.0, quick),
         "recorder": lambda: bench_recorder([500.0] if quick else [2000.0, 4000.0, 6000.0],
                                            1.0 if quick else 3.0, domain),
     }
-    results: dict[str, Any] = {"quick": quick, "load_before": machine_load()}
     for name, fn in sections.items():
         if only and name not in only:
             continue
@@ -546,8 +701,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="a few seconds per section (smoke run; figures not meaningful)")
     parser.add_argument("--only", nargs="+", metavar="SECTION",
-                        choices=["baseline", "realtime_1khz", "realtime_2khz", "lockstep",
-                                 "offline", "recorder"], help="run only these sections")
+                        choices=list(SECTIONS), help="run only these sections")
+    parser.add_argument("--seconds", type=float, metavar="S",
+                        help=f"length of each realtime section (default {DEFAULT_SECONDS:g}; "
+                             "3 with --quick)")
     parser.add_argument("--domain-id", type=int, metavar="N",
                         help=f"ROS domain of the benchmark processes (default ${DOMAIN_ENV} "
                              f"or {DEFAULT_DOMAIN})")
@@ -590,8 +747,11 @@ def format_results(res: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     domain = args.domain_id if args.domain_id is not None else int(
         os.environ.get(DOMAIN_ENV, str(DEFAULT_DOMAIN)))
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds >= 1.0):
+        print(f"hydro-iso bench: --seconds {args.seconds:g}: expected >= 1 s", file=sys.stderr)
+        return 2
     res = run_bench(args.quick, domain, args.only,
-                    log=lambda m: print(m, file=sys.stderr, flush=True))
+                    log=lambda m: print(m, file=sys.stderr, flush=True), seconds=args.seconds)
     if args.json:
         from hydro_iso.cli.common import print_json  # strict JSON: NaN figures -> null
 
