@@ -35,7 +35,7 @@ def _fmt(value: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hydro_iso.testing.faults import SCENARIOS
+    from hydro_iso.testing.faults import SCENARIOS, ScenarioResult
 
     names = args.only or list(SCENARIOS)
     unknown = [n for n in names if n not in SCENARIOS]
@@ -53,9 +53,10 @@ def run(args: argparse.Namespace) -> int:
     for i, name in enumerate(names):
         try:
             results.append(SCENARIOS[name](work / name, args.domain_id + i % count))
-        except RuntimeError as err:  # the loop did not start
-            print(f"hydro-iso faults: {name}: {err}")
-            return 1
+        except RuntimeError as err:  # the loop (or the recorder) did not start: a failure
+            text = str(err).strip().splitlines()
+            results.append(ScenarioResult(name, "", "", {}, (
+                f"did not run: {text[0] if text else 'no reason given'}",)))
     if args.json:
         from hydro_iso.cli.common import print_json  # strict JSON: NaN figures -> null
 
