@@ -472,7 +472,9 @@ def bench_realtime(rate_hz: float, controller: str, seconds: float, domain: int,
 
 
 def _lockstep_in_process(seconds: float, domain: int) -> float:
-    """Steps/s with the three nodes on one EventsExecutor in this process."""
+    """Steps/s with the three nodes on one EventsExecutor in this process, which runs (from
+    before rclpy.init, so the DDS threads too) at the plant's SCHED_FIFO priority, as the
+    node processes do; normal scheduling again afterwards."""
     import rclpy
     from rclpy.context import Context
     from rclpy.parameter import Parameter
@@ -481,8 +483,15 @@ def _lockstep_in_process(seconds: float, domain: int) -> float:
     from hydro_iso.nodes.controller import Controller
     from hydro_iso.nodes.ground_emulator import GroundEmulator
     from hydro_iso.nodes.plant import PlantNode
-    from hydro_iso.nodes.spin import make_executor, spin_until
+    from hydro_iso.nodes.spin import (
+        ROLE_RT_PRIORITY,
+        make_executor,
+        set_process_priority,
+        set_realtime_priority,
+        spin_until,
+    )
 
+    set_realtime_priority(ROLE_RT_PRIORITY["plant"])  # no permission: runs as it is
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     ex = make_executor("events", ctx)
@@ -517,6 +526,7 @@ def _lockstep_in_process(seconds: float, domain: int) -> float:
             node.destroy_node()
         ex.shutdown(timeout_sec=1.0)
         ctx.try_shutdown()
+        set_process_priority(0)
 
 
 LOCKSTEP_RUNS = 2  # runs per lockstep figure (median): one run varies by ~20 % on a busy box
@@ -546,6 +556,9 @@ def _lockstep_processes(seconds: float, domain: int, record: bool
                 rec = _recorded_loop_messages(bag, round(seconds * rate))
             else:
                 errors.append("no bag recorded")
+            # share of the loop's time spent waiting for the recorder's progress
+            waited = float(out.timing.get("lockstep_recorder_wait_s", math.nan))
+            rec["recorder_wait_pct"] = 100.0 * waited * steps / (seconds * rate)
     return steps, errors, rec
 
 
@@ -595,6 +608,8 @@ def bench_lockstep_recorded(seconds: float, domain: int, unrecorded_steps_per_s:
             "unrecorded_steps_per_s": unrecorded_steps_per_s,
             "ratio_to_unrecorded": steps / unrecorded_steps_per_s,
             "drops": sum(f.get("drops", 0) for f in figures) if figures else -1,
+            "recorder_wait_pct": _median([f.get("recorder_wait_pct", math.nan)
+                                          for f in figures]),
             "messages": sum(f.get("messages", 0) for f in figures),
             "runs": figures, "error": errors[0] if errors else None}
 

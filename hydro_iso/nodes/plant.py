@@ -308,6 +308,7 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self._recorder_paced = False  # a progress publisher is matched (checked in _supervise)
         self._recorder_waiting_since: float | None = None
         self._recorder_stalled = False
+        self._recorder_wait_s = 0.0  # time the steps waited for the recorder (a figure)
         if lockstep:
             self._progress_sub = self.create_subscription(
                 Clock, contract.RECORDER_PROGRESS.name, self._on_recorder_progress,
@@ -537,7 +538,10 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         except convert.ConversionError as err:
             self._reject(contract.RECORDER_PROGRESS.name, str(err))
             return
-        self._recorder_waiting_since = None
+        since = self._recorder_waiting_since
+        if since is not None:
+            self._recorder_wait_s += time.monotonic() - since
+            self._recorder_waiting_since = None
         self._advance()
 
     def _recorder_behind(self, k: int) -> bool:
@@ -612,6 +616,7 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         if self._lockstep_t0 is not None and self.samples_done:
             out["lockstep_steps_per_s"] = (self.samples_done
                                            / (time.monotonic() - self._lockstep_t0))
+            out["lockstep_recorder_wait_s"] = self._recorder_wait_s
         out["watchdog_trips"] = float(self.hold.trips)
         out["ground_on_time"] = self.ground_on_time / max(self.samples_done, 1)
         return out
