@@ -237,31 +237,29 @@ def motion_origin_ns(ground: JointSeries, t_s: np.ndarray, x_m: np.ndarray,
                      v_m_s: np.ndarray, rate_hz: float) -> int:
     """The stamp of motion time 0: the recorded ground samples in motion are the analytic
     motion at ``i / rate``.  Sample i of the offline grid that equals (position, velocity) of a
-    recorded sample late in the record gives ``stamp - i / rate``; another sample 0.5 s earlier
-    must agree.  (Before the motion starts the ground emulator publishes rest samples on its
-    own grid: they equal the offline t = 0 and are skipped.)"""
+    recorded sample in motion gives ``stamp - i / rate``; an earlier one must agree.  (Before
+    the motion starts the ground emulator publishes rest samples on its own grid: skipped.)"""
     period_ns = round(1e9 / rate_hz)
     scale = max(float(np.max(np.abs(x_m))), 1e-12)
     vscale = max(float(np.max(np.abs(v_m_s))), 1e-12)
-    n = len(ground)
-    step = round(0.5 * rate_hz)
+    moving = np.nonzero((ground.position_m != 0.0) | (ground.velocity_m_s != 0.0))[0]
+    if moving.size < 2:
+        raise AssertionError(f"the bag holds {moving.size} /sim/ground samples in motion")
 
     def index_of(j: int) -> int | None:
-        if ground.position_m[j] == 0.0 and ground.velocity_m_s[j] == 0.0:
-            return None  # at rest
         err = np.abs(x_m - ground.position_m[j]) / scale + \
             np.abs(v_m_s - ground.velocity_m_s[j]) / vscale
         i = int(np.argmin(err))
         return i if err[i] < 1e-9 else None
 
-    for j in (n - 1 - n // 10, n - 1 - n // 4, n - 1 - n // 20):
-        i = index_of(j)
-        k = j - step
-        if i is None or k < 0:
+    last = moving.size - 1
+    for q in (0.9, 0.75, 0.5, 0.25):
+        j, k = int(moving[round(q * last)]), int(moving[round(q * last / 2)])
+        i, i_k = index_of(j), index_of(k)
+        if j == k or i is None or i_k is None:
             continue
         origin = int(ground.stamp_ns[j]) - i * period_ns
-        i_k = index_of(k)
-        if i_k is not None and int(ground.stamp_ns[k]) - i_k * period_ns == origin:
+        if int(ground.stamp_ns[k]) - i_k * period_ns == origin:
             return origin
     raise AssertionError("the recorded /sim/ground is not the offline motion of "
                          f"{CASE} at sample instants i / {rate_hz:g} Hz")
@@ -338,8 +336,11 @@ def offline(plant: str, n_samples: int) -> tuple[SimResult, SimResult]:
     return _OFFLINE[key]
 
 
-def evaluate(run: LoopRun, window_start_s: float | None = None) -> Figures:
-    """Judge one run from its bag (see the module docstring)."""
+def evaluate(run: LoopRun, window_start_s: float | None = None,
+             min_recorded: float = 0.99) -> Figures:
+    """Judge one run from its bag (see the module docstring).  A bag holding less than
+    ``min_recorded`` of the window's samples of a loop topic cannot judge the run: that raises
+    (the recorder's losses are then the finding)."""
     statuses = plant_statuses(run.bag)
     if not statuses:
         raise AssertionError(f"no plant /diagnostics in {run.bag}")
@@ -352,7 +353,11 @@ def evaluate(run: LoopRun, window_start_s: float | None = None) -> Figures:
     rate = 1000.0
     period_ns = round(1e9 / rate)
     # the motion's t = 0 from the record itself, on a first offline grid long enough
-    span_s = (int(sig.ground.stamp_ns[-1]) - int(sig.ground.stamp_ns[0])) * 1e-9 + 1.0
+    series = [x for x in (sig.ground, sig.machine, sig.actuator) if x is not None and len(x)]
+    with BagReader(run.bag) as reader:
+        bag_s = reader.duration_ns * 1e-9
+    span_s = max(bag_s, (max(int(x.stamp_ns.max()) for x in series)
+                         - min(int(x.stamp_ns.min()) for x in series)) * 1e-9) + 2.0
     probe_n = round(span_s * rate)
     t_grid = np.arange(probe_n) / rate
     gx, gv, _ = case.motion.evaluate(t_grid)
@@ -373,6 +378,12 @@ def evaluate(run: LoopRun, window_start_s: float | None = None) -> Figures:
     expected = i_hi - i_lo + 1
     recorded = {s.topic: len(s) / expected for s in (cut.ground, cut.machine, cut.actuator)
                 if s is not None}
+    if min(recorded.values(), default=0.0) < min_recorded:
+        said = run.logs.get("recorder", "").strip().splitlines()[-1:] or ["(no output)"]
+        raise AssertionError(
+            "the bag cannot judge the run: it holds " + ", ".join(
+                f"{t} {100 * f:.1f} %" for t, f in recorded.items())
+            + f" of the window's samples (recorder: {said[0]})")
     live = analyze_signals(cut, t_start_s=0.0, uncontrolled_m=passive.machine_m[idx])
     ground_err = float(np.max(np.abs(al.ground_m - run_off.ground_m[idx])))
     w = slice(i_lo, i_hi + 1)
