@@ -710,7 +710,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                 f"{self.ramp_s:g} s), {dropped} commands dropped; valve at 0 A")
         if self.log_file:  # first: a stop that escalates during the wait below keeps it
             meta = {"node": self.get_name(), "mode": self.mode, "plant": self.kind,
-                    "rate_hz": self.rate_hz, "timing": self.timing_summary()}
+                    "rate_hz": self.rate_hz, "timing": self.timing_summary(),
+                    "watchdog_events": self.hold.events}  # steady-clock ns, A
             self.log.save(self.log_file, meta, self.log_arrays())
         if self.context.ok():
             # reliable readers that lag (a recorder behind a lockstep run) get the backlog

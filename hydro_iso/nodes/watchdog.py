@@ -39,6 +39,7 @@ DIAG_MIN_SPACING_S = 0.5
 #: stroke change as residual oscillation.
 WATCHDOG_TIMEOUT_S = 0.1
 WATCHDOG_RAMP_S = 0.05
+MAX_EVENTS = 1000  # trips kept in CommandHold.events
 
 
 @dataclass
@@ -82,6 +83,9 @@ class CommandHold:
     resumed_at_ns: int | None = None
     resume_step_a: float = 0.0
     resumptions: int = 0
+    #: the latest trips (at most MAX_EVENTS): tripped_at_ns, after_command_ns, current_a,
+    #: safe_at_ns, resumed_at_ns (0: not yet), resume_step_a - for the plant's log
+    events: list[dict[str, float]] = field(default_factory=list)
     _last_latch_ns: int | None = None
     _offset_a: float = 0.0
     #: the output is (coming from) the safe state: the next fresh command resumes bumplessly
@@ -153,6 +157,9 @@ class CommandHold:
                 self.output_a = self.newest_a + self._offset_a
                 if self.resumed_at_ns == now_ns:
                     self.resume_step_a = self.output_a - before
+                    if self.events and not self.events[-1]["resumed_at_ns"]:
+                        self.events[-1].update(resumed_at_ns=now_ns,
+                                               resume_step_a=self.resume_step_a)
                 return self.output_a
             if not self.tripped:
                 self.tripped = True
@@ -161,6 +168,10 @@ class CommandHold:
                 self.trip_after_command_ns = now_ns - self.received_ns
                 self.current_at_trip_a = self.output_a
                 self.safe_at_ns = None
+                self.events = [*self.events[-(MAX_EVENTS - 1):], {
+                    "tripped_at_ns": now_ns, "after_command_ns": self.trip_after_command_ns,
+                    "current_a": self.output_a, "safe_at_ns": 0, "resumed_at_ns": 0,
+                    "resume_step_a": 0.0}]
         self._from_safe = True
         step = self.full_scale_a * (elapsed_ns * 1e-9) / self.ramp_s
         out = self.output_a
@@ -170,6 +181,8 @@ class CommandHold:
             self.output_a = out - step if out > 0.0 else out + step
         if self.output_a == 0.0 and self.safe_at_ns is None and self.tripped_at_ns is not None:
             self.safe_at_ns = now_ns
+            if self.events and self.tripped:
+                self.events[-1]["safe_at_ns"] = now_ns
         return self.output_a
 
 

@@ -21,7 +21,7 @@ import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,6 +43,7 @@ MAX_SATURATED_FRACTION = 0.05
 RECOVERY_S = 0.5
 ISOLATION_WINDOW_S = 1.0
 ISOLATION_TOLERANCE_PCT = 5.0  # points below the reference window (as issue 9's acceptance)
+PROBE_RT_PRIORITY = 20  # below the nodes' SCHED_FIFO 26-30 (nodes.spin.ROLE_RT_PRIORITY)
 STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of the loop's nodes before SIGTERM/SIGKILL
 RESTART_TIMEOUT_S = 60.0  # a (re)started node's imports alone took 10-20 s at load 15-20
 
@@ -62,6 +63,28 @@ def _trip_after(obs: Observation, since_ns: int, until_ns: int | None = None
     return {"tripped_at_ns": float(first), "safe_at_ns": float(safe),
             "current_a": _num(same[0], "watchdog_current_at_trip_a"),
             "after_command_ns": _num(same[0], "watchdog_trip_after_command_ns")}
+
+
+def _logged_trip_after(work: Path, since_ns: int) -> dict[str, float]:
+    """The first watchdog trip after ``since_ns`` from the plant's log (its CommandHold events,
+    lossless, unlike the probe's view of /diagnostics on a loaded machine): tripped_at,
+    safe_at, resumed_at [monotonic ns], current at the trip and resumption step [A], delay
+    after the last command [ns]; {} without a log or such a trip."""
+    from hydro_iso.nodes.runlog import load_log
+
+    path = work / "plant.npz"
+    if not path.exists():
+        return {}
+    _, meta = load_log(path)
+    for e in meta.get("watchdog_events", []):
+        if e["tripped_at_ns"] > since_ns:
+            return {"tripped_at_ns": float(e["tripped_at_ns"]),
+                    "safe_at_ns": float(e["safe_at_ns"]) if e["safe_at_ns"] else math.nan,
+                    "current_a": float(e["current_a"]),
+                    "after_command_ns": float(e["after_command_ns"]),
+                    "resumed_at_ns": float(e["resumed_at_ns"]) if e["resumed_at_ns"]
+                    else math.nan, "resume_step_a": float(e["resume_step_a"])}
+    return {}
 
 
 def _resumed_after(obs: Observation, since_ns: int) -> tuple[float, float]:
@@ -208,6 +231,10 @@ class Loop:
                                          qos.sample_qos())
 
     def _spin(self) -> None:
+        # the probe must keep up with the loop's reports on a loaded machine: this thread
+        # (only) runs SCHED_FIFO below the loop's nodes, where permitted
+        with suppress(OSError, AttributeError):
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PROBE_RT_PRIORITY))
         while not self._stop.is_set() and self.ctx.ok():
             self.executor.spin_once(timeout_sec=0.05)
 
@@ -375,6 +402,10 @@ def controller_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
         with loop.obs.lock:
             before = [c for t, c in loop.obs.commands if t < t_stop]
         codes = loop.close()
+    logged = _logged_trip_after(work, t_stop)
+    if logged:  # the plant's own record; the probe may miss reports on a loaded machine
+        trip = logged
+        resumed, step = logged["resumed_at_ns"], logged["resume_step_a"]
     after, _ = _logged_commands(work, _wall_ns(t_cont))  # samples stamped after SIGCONT
     m = {
         "detect_after_last_command_ms": trip.get("after_command_ns", math.nan) / 1e6,
@@ -443,15 +474,26 @@ def controller_killed(work: Path, domain_id: int, t_fault_s: float = 1.0) -> Sce
         t_error = loop.obs.first_level("plant", 2, t_kill)
         loop.close()
     window_s = (last_fb - t_kill) / 1e9 - 2 * (TIMEOUT_S + RAMP_S)
+    feedback_rate = feedback_after / window_s if window_s > 0.3 else math.nan
+    trip = _logged_trip_after(work, t_kill) or trip
+    current_now = _num(diag, "valve_current_a")
+    if (work / "plant.npz").exists():  # the plant's own record of its samples (lossless)
+        from hydro_iso.nodes.runlog import load_log
+
+        log, _ = load_log(work / "plant.npz")
+        st = log["stamp_ns"]
+        late = st > _wall_ns(t_kill) + round(2e9 * (TIMEOUT_S + RAMP_S))
+        if late.sum() > 1:
+            feedback_rate = (late.sum() - 1) / ((st[late][-1] - st[late][0]) / 1e9)
+        current_now = float(log["current_a"][-1]) if st.size else current_now
     m = {
         "detect_after_last_command_ms": trip.get("after_command_ns", math.nan) / 1e6,
         "detect_after_kill_ms": (trip.get("tripped_at_ns", math.nan) - t_kill) / 1e6,
         "safe_state_after_kill_ms": (trip.get("safe_at_ns", math.nan) - t_kill) / 1e6,
         "current_at_detection_a": trip.get("current_a", math.nan),
-        "valve_current_now_a": _num(diag, "valve_current_a"),
+        "valve_current_now_a": current_now,
         "diagnostics_error_after_kill_ms": _ms(t_error, t_kill),
-        "feedback_rate_after_safe_state_hz": feedback_after / window_s if window_s > 0.3
-        else math.nan,
+        "feedback_rate_after_safe_state_hz": feedback_rate,
     }
     f: list[str] = []
     limit_ms = 1e3 * TIMEOUT_S + PERIOD_MS + 0.5
@@ -496,6 +538,7 @@ def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 2.5,
         with loop.obs.lock:
             before = [c for t, c in loop.obs.commands if t < t_kill][-RESTART_COMMANDS:]
         codes = loop.close()
+    trip = _logged_trip_after(work, t_kill) or trip
     wall_kill = _wall_ns(t_kill)
     after, wall_first = _logged_commands(work, _wall_ns(t_restart))  # the new controller's
     s1 = round(1e9 * ISOLATION_WINDOW_S)

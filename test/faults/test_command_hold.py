@@ -52,6 +52,10 @@ def test_hold_ramps_to_zero_after_the_timeout_and_resumes_bumplessly() -> None:
     assert hold.resume_step_a == pytest.approx(expected[0])
     hold.command(0.003, 45 * MS)
     assert hold.latch(45 * MS) == pytest.approx(0.003 + (follow[-1] + 0.005) * np.exp(-0.1))
+    # the plant's log keeps each trip (lossless, unlike a subscriber to /diagnostics)
+    assert hold.events == [{"tripped_at_ns": 3 * MS, "after_command_ns": 3 * MS,
+                            "current_a": 0.01, "safe_at_ns": 27 * MS,
+                            "resumed_at_ns": 30 * MS, "resume_step_a": hold.resume_step_a}]
 
 
 def test_ramp_follows_the_clock_and_stops_at_zero_when_the_loop_stops() -> None:
