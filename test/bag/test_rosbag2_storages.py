@@ -14,6 +14,7 @@ import json
 import shutil
 import sqlite3
 import subprocess
+import sys
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -30,8 +31,7 @@ from hydro_iso.cli import main
 DATA = Path(__file__).resolve().parents[1] / "data"
 SQLITE = DATA / "interop" / "sqlite3"
 RECORDED = DATA / "recorded" / "case2_lockstep"
-CONVERT = shutil.which("rosbags-convert") or str(
-    Path(__file__).resolve().parents[2] / ".venv" / "bin" / "rosbags-convert")
+CONVERT = str(Path(sys.executable).with_name("rosbags-convert"))  # in the venv with rosbags
 
 REAL_DB3 = ["talker", "wbag", "cdr_test", "bag_with_topics_and_service_events",
             "multiple_files_no_metadata", "empty_bag", "convert_b_v5", "topics_and_services.db3"]
