@@ -61,6 +61,18 @@ def test_plant_death_is_noticed_without_wind_up(tmp_path: Path, domain_id: int) 
     r = faults.plant_killed(tmp_path, domain_id)
     assert_ok(r)
     assert not math.isnan(r.measured["controller_error_after_kill_ms"])
+    assert r.measured["saturated_fraction_first_300"] <= 0.05
+
+
+@pytest.mark.flaky(reruns=2, reruns_delay=1,
+                   reason="judges the isolation over a 1 s window of a realtime loop")
+def test_controller_restart_starts_from_a_safe_command_and_isolates_again(
+        tmp_path: Path, domain_id: int) -> None:
+    r = faults.controller_restarted(tmp_path, domain_id)
+    assert_ok(r)
+    m = r.measured
+    assert m["saturated_fraction_first_300"] <= 0.05
+    assert m["isolation_after_restart_pct"] >= m["isolation_reference_pct"] - 5.0
 
 
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
