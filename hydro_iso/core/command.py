@@ -284,8 +284,12 @@ class CommandPath:
         ('' = accepted)."""
         c = self.counts
         last = self.last_stamp_ns
-        i = bisect.bisect_left(self._stamps, stamp_ns)
-        if (i < len(self._stamps) and self._stamps[i] == stamp_ns) or stamp_ns == last:
+        stamps = self._stamps
+        if (not stamps or stamp_ns > stamps[-1]) and (last is None or stamp_ns > last):
+            i = len(stamps)  # the usual case: the newest sample, in order
+        else:
+            i = bisect.bisect_left(stamps, stamp_ns)
+        if (i < len(stamps) and stamps[i] == stamp_ns) or stamp_ns == last:
             c.duplicates += 1
             return "duplicate stamp"
         if last is not None and stamp_ns < last:
@@ -311,9 +315,14 @@ class CommandPath:
     def flush(self, up_to_ns: int | None = None) -> None:
         """Integrate the pending samples stamped at or before ``up_to_ns`` (all: None)."""
         stamps, values = self._stamps, self._values
-        n = len(stamps) if up_to_ns is None else bisect.bisect_right(stamps, up_to_ns)
-        if n == 0:
+        if not stamps or (up_to_ns is not None and stamps[0] > up_to_ns):
             return
+        if len(stamps) == 1:  # the usual case: one sample per feedback sample
+            self._integrate(stamps[0], values[0])
+            stamps.clear()
+            values.clear()
+            return
+        n = len(stamps) if up_to_ns is None else bisect.bisect_right(stamps, up_to_ns)
         for s, a in zip(stamps[:n], values[:n], strict=True):
             self._integrate(s, a)
         del stamps[:n], values[:n]

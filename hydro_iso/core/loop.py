@@ -156,7 +156,25 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
     held_g: list[tuple[int, float]] = []  # queued while the controller is stopped
     held_f: list[tuple[int, float]] = []
     g_next = GroundSample(gxl[0], gvl[0], gal[0])
-    for k in range(n):
+    if not plan.faults and ctl is not None:  # the fault-free loop: the same calls, fewer checks
+        for k in range(n):
+            g_now = g_next
+            g_next = GroundSample(gxl[k + 1], gvl[k + 1], gal[k + 1])
+            stamp = sample_stamp_ns(k, rate_hz)
+            applied_a = latest_a
+            out = plant.output(state)
+            ctl.ground(stamp, accel.update(g_now.a_m_s2))
+            answer = ctl.feedback(stamp, out.stroke_m, stamp)
+            if answer is not None:
+                latest_a = answer
+            append((ctl.command_v, ctl.feedback_v, ctl.output_v, applied_a, out.stroke_m,
+                    out.x_machine_m, out.v_machine_m_s, out.pressure_a_pa, out.pressure_b_pa,
+                    out.force_n, out.at_end_stop, ctl.saturated))
+            state = plant.step(state, applied_a, g_now, g_next)
+        n_faulty = 0
+    else:
+        n_faulty = n
+    for k in range(n_faulty):
         g_now = g_next
         g_next = GroundSample(gxl[k + 1], gvl[k + 1], gal[k + 1])
         stamp = sample_stamp_ns(k, rate_hz)
