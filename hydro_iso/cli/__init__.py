@@ -26,6 +26,7 @@ COMMANDS: dict[str, str] = {
     "analyze": "analyze",
     "plot": "plot",
     "faults": "faults",
+    "identify": "identify",
     "tune": "tune",
 }
 
