@@ -305,3 +305,30 @@ def test_restart_ramps_the_new_command_in() -> None:
     feed(c2, list(range(10)), [0.0] * 10)
     got = feed(c2, [13, 14, 15, 16], [0.3, 0.1, -0.2, 0.4])
     assert got == pytest.approx([0.0, 0.25 * raw[1], 0.5 * raw[2], 0.75 * raw[3]], rel=1e-12)
+
+
+def test_without_schedule_and_ramp_the_loop_is_the_plain_generator_and_pid() -> None:
+    """restart_highpass_hz = 0 and restart_ramp_s = 0: simulate equals a loop written from the
+    plain Tustin CommandGenerator and the PID (the formulation before the supervised path), to
+    rounding (trapezoidal state space vs biquad: 1e-9 of the motion)."""
+    from hydro_iso.config import load_case
+    from hydro_iso.core.control import PID
+    from hydro_iso.core.loop import simulate
+    from hydro_iso.core.plant import GroundSample, LinearPlant
+
+    ctrl, case = ControllerParams(), load_case("case2", 1.0)
+    n = 1000
+    t = np.arange(n + 1) * T
+    gx, gv, ga = case.motion.evaluate(t)
+    plant, gen, pid = LinearPlant(PLANT, T), CommandGenerator(OFF, K, T), PID(ctrl, T)
+    state, held, machine = plant.initial_state(GroundSample(gx[0], gv[0], ga[0])), 0.0, []
+    for k in range(n):
+        out = plant.output(state)
+        machine.append(out.x_machine_m)
+        new = PLANT.valve_driver_a_per_v * pid.update(gen.update(float(ga[k])), K * out.stroke_m)
+        state = plant.step(state, held, GroundSample(gx[k], gv[k], ga[k]),
+                           GroundSample(gx[k + 1], gv[k + 1], ga[k + 1]))
+        held = new
+    run = simulate(case.motion, 1.0, 1000.0, PLANT, ctrl, OFF, "linear")
+    ref = np.array(machine)
+    assert np.max(np.abs(run.machine_m - ref)) < 1e-9 * np.std(ref) + 1e-18
