@@ -59,10 +59,11 @@ QUEUE_DEPTH = 10
 #: the controller's /ground/imu reader keeps this many samples (250 ms at 1 kHz): after a stall
 #: of the controller the ground samples are all there and nothing needs a restart
 GROUND_QUEUE_DEPTH = 250
-#: after a stall the ground emulator publishes a backlog of up to this many samples at once
-#: instead of skipping them (its deadline loop's ``max_behind``; = the controller's queue, so
-#: a burst never overflows it and never costs more than ~1 ms of integration)
-GROUND_CATCH_UP_PERIODS = GROUND_QUEUE_DEPTH
+#: after a stall the ground emulator publishes a backlog of up to this many samples at once,
+#: beyond it skips ahead (its deadline loop's ``max_behind``, = hydro_iso.nodes.timing
+#: DeadlineLoop's default; a test keeps them equal).  Catching up further was tried: on a
+#: loaded machine the emulator then stayed ~100 ms behind for good (stale samples, isolation 2 %)
+GROUND_CATCH_UP_PERIODS = 20
 
 
 def sample_stamp_ns(k: int, rate_hz: float) -> int:

@@ -39,7 +39,6 @@ from sensor_msgs.msg import Imu, JointState
 
 from hydro_iso import contract
 from hydro_iso.config import load_case
-from hydro_iso.core.command import GROUND_CATCH_UP_PERIODS
 from hydro_iso.core.control import Accelerometer
 from hydro_iso.core.ground import GroundMotion
 from hydro_iso.core.params import SensorParams
@@ -124,11 +123,8 @@ class GroundEmulator(SchemaNode):
                     qos.sample_qos(), raw=True)
             else:
                 self._origin_ns = time.time_ns()
-            # after a stall, publish the backlog rather than skip it: the controller
-            # integrates every sample on its stamp, a skipped one restarts its integrator
             self._loop = DeadlineLoop(self.stats.period_ns, self._tick, stats=self.stats,
-                                      spin_ns=round(spin_us * 1e3), name="ground-emulator",
-                                      max_behind=GROUND_CATCH_UP_PERIODS)
+                                      spin_ns=round(spin_us * 1e3), name="ground-emulator")
             self._loop.start()
         self.create_timer(1.0, self._publish_diagnostics, clock=steady_clock())
         self.get_logger().info(

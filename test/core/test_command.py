@@ -284,7 +284,12 @@ def test_queue_constants_match_the_nodes() -> None:
     from hydro_iso.nodes.modes import sample_stamp_ns as node_stamp
 
     assert QUEUE_DEPTH == qos.SAMPLE_DEPTH
-    assert GROUND_QUEUE_DEPTH > 200 and GROUND_CATCH_UP_PERIODS >= GROUND_QUEUE_DEPTH
+    assert GROUND_QUEUE_DEPTH > 200
+    import inspect
+
+    from hydro_iso.nodes.timing import DeadlineLoop
+    behind = inspect.signature(DeadlineLoop.__init__).parameters["max_behind"].default
+    assert GROUND_CATCH_UP_PERIODS == behind
     assert all(node_stamp(k, r) == sample_stamp_ns(k, r) for k in (0, 1, 12345)
                for r in (1000.0, 2000.0, 3000.0))
 
