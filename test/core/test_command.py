@@ -289,7 +289,7 @@ def test_queue_constants_match_the_nodes() -> None:
 
     from hydro_iso.nodes.timing import DeadlineLoop
     behind = inspect.signature(DeadlineLoop.__init__).parameters["max_behind"].default
-    assert GROUND_CATCH_UP_PERIODS == behind
+    assert behind == GROUND_CATCH_UP_PERIODS
     assert all(node_stamp(k, r) == sample_stamp_ns(k, r) for k in (0, 1, 12345)
                for r in (1000.0, 2000.0, 3000.0))
 
