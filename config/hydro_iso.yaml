@@ -48,7 +48,7 @@ controller:
     highpass_damping: 0.7071
     restart_highpass_hz: 20.0
     restart_relax_s: 4.0
-    restart_ramp_s: 0.3
+    restart_ramp_s: 0.15
     gap_fill_samples: 1.0
     seed: 1.0
 ground_emulator:
@@ -61,6 +61,6 @@ ground_emulator:
     highpass_damping: 0.7071
     restart_highpass_hz: 20.0
     restart_relax_s: 4.0
-    restart_ramp_s: 0.3
+    restart_ramp_s: 0.15
     gap_fill_samples: 1.0
     seed: 1.0

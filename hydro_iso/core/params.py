@@ -263,7 +263,7 @@ class SensorParams(Validated):
                                    0.0, 1e4)
     restart_relax_s: float = p(4.0, "s", "time the (re)start corner takes to relax to "
                                "highpass_hz", 0.0, 1e4)
-    restart_ramp_s: float = p(0.3, "s", "after every (re)start of the command generator and "
+    restart_ramp_s: float = p(0.15, "s", "after every (re)start of the command generator and "
                               "every resumption of feedback its command ramps in linearly over "
                               "this time (0 = at once)", 0.0, 100.0)
     gap_fill_samples: float = p(1.0, "samples", "up to this many lost ground samples are "
