@@ -90,6 +90,10 @@ class CommandHold:
     _offset_a: float = 0.0
     #: the output is (coming from) the safe state: the next fresh command resumes bumplessly
     _from_safe: bool = True
+    #: latch time of the first sample after the newest command (it waits for an answer):
+    #: commands are stale when samples have gone unanswered for the timeout, so a stall of
+    #: the plant itself (no samples published) does not count against the controller
+    _unanswered_since_ns: int | None = None
 
     def command(self, current_a: float, received_ns: int, answers_ns: int | None = None
                 ) -> str:
@@ -138,7 +142,10 @@ class CommandHold:
         last, self._last_latch_ns = self._last_latch_ns, now_ns
         elapsed_ns = self.period_ns if last is None else max(now_ns - last, 0)
         if self.received_ns is not None:
-            stale = now_ns - self.received_ns > self.timeout_periods * self.period_ns
+            since = self._unanswered_since_ns
+            if since is None or since < self.received_ns:
+                since = self._unanswered_since_ns = now_ns  # this sample awaits an answer
+            stale = now_ns - since > self.timeout_periods * self.period_ns
             if not stale:
                 before = self.output_a
                 if self._from_safe:  # resumption: start from the safe state, never jump

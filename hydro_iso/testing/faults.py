@@ -421,7 +421,9 @@ def controller_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
         "watchdog_trips_total": _num(diag, "watchdog_trips"),
     }
     f: list[str] = []
-    limit_ms = 1e3 * TIMEOUT_S + PERIOD_MS
+    # the timeout runs from the first sample after the last command (<= 1 period later) and
+    # is checked at the samples (+1 period)
+    limit_ms = 1e3 * TIMEOUT_S + 2 * PERIOD_MS
     _check(f, m["detect_after_last_command_ms"] <= limit_ms + 0.5,
            f"detection {m['detect_after_last_command_ms']:.2f} ms after the last command "
            f"(limit {limit_ms:g} ms: the {1e3 * TIMEOUT_S:g} ms timeout + the sample grid)")
@@ -443,9 +445,9 @@ def controller_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
     return ScenarioResult(
         "controller_stall", f"SIGSTOP controller at t={t_fault_s:g} s, SIGCONT at "
         f"t={t_fault_s + stall_s:g} s",
-        f"plant trips {1e3 * TIMEOUT_S:g} ms after the last command (+1 grid), ramps to 0 A at "
-        f"full scale per {1e3 * RAMP_S:g} ms, ERROR on /diagnostics, resumes from 0 A "
-        "(<= 5 mA step)", m, tuple(f))
+        f"plant trips {1e3 * TIMEOUT_S:g} ms after the first unanswered sample (+2 grid), "
+        f"ramps to 0 A at full scale per {1e3 * RAMP_S:g} ms, ERROR on /diagnostics, resumes "
+        "from 0 A (<= 5 mA step)", m, tuple(f))
 
 
 def controller_killed(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioResult:
@@ -496,7 +498,7 @@ def controller_killed(work: Path, domain_id: int, t_fault_s: float = 1.0) -> Sce
         "feedback_rate_after_safe_state_hz": feedback_rate,
     }
     f: list[str] = []
-    limit_ms = 1e3 * TIMEOUT_S + PERIOD_MS + 0.5
+    limit_ms = 1e3 * TIMEOUT_S + 2 * PERIOD_MS + 0.5
     _check(f, m["detect_after_last_command_ms"] <= limit_ms,
            f"detection {m['detect_after_last_command_ms']:.2f} ms after the last command "
            f"(limit {limit_ms:g} ms)")

@@ -124,3 +124,16 @@ def test_newest_command_is_taken_stale_duplicates_and_other_runs_dropped() -> No
     assert hold.command(0.006, 80 * MS, 20 * MS) == "" and hold.newest_a == 0.006
     assert hold.command(-0.003, 81 * MS) == ""  # unlabelled: taken as it comes
     assert hold.newest_a == -0.003 and hold.answers_ns == 20 * MS
+
+
+def test_a_stall_of_the_plant_itself_does_not_trip_the_watchdog() -> None:
+    """The plant publishes nothing for 1 s (its own stall): the controller had nothing to
+    answer, so the time counts only from the first sample after its newest command."""
+    hold = CommandHold(MS, timeout_periods=100.0, ramp_s=0.05)
+    hold.latch(0)
+    resumed(hold, 0.01, range(1, 200))
+    hold.command(0.01, 199 * MS + MS // 2)  # the answer to the sample of 199 ms
+    assert hold.latch(1200 * MS) == 0.01 and hold.trips == 0  # 1 s later: not stale
+    assert [hold.latch(k * MS) for k in range(1201, 1301)] == [0.01] * 100
+    assert hold.latch(1301 * MS) < 0.01 and hold.trips == 1  # 101 ms unanswered: trips
+    assert hold.trip_after_command_ns == 1301 * MS - (199 * MS + MS // 2)

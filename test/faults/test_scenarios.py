@@ -26,7 +26,7 @@ def test_controller_stall_trips_after_the_timeout_and_resumes_bumplessly(
     assert_ok(r)
     m = r.measured
     timeout_ms = 1e3 * faults.TIMEOUT_S
-    assert timeout_ms <= m["detect_after_last_command_ms"] <= timeout_ms + 1.5
+    assert timeout_ms <= m["detect_after_last_command_ms"] <= timeout_ms + 2.5
     assert m["safe_state_after_sigstop_ms"] <= 1e3 * (faults.TIMEOUT_S + faults.RAMP_S) + 2.0
     assert abs(m["current_step_at_resumption_a"]) <= 0.005
 
