@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "faults": "faults",
     "identify": "identify",
     "tune": "tune",
+    "envelope": "envelope",
 }
 
 
