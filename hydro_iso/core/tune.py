@@ -341,8 +341,27 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
     allowed = 1.0 - np.asarray(target_pct, dtype=float) / 100.0
     x_base = from_params(base, rate_hz)
     baseline = summarize_design(base, ps, allowed, min_return_difference)
-    design = _design(ps, base, [x_base], allowed, min_return_difference, seed, maxiter)
+    # starts: the given controller and detuned copies of it (less loop gain, more margin)
+    starts = [x_base] + [from_params(replace(base, kp=base.kp * g, ki_per_s=base.ki_per_s * g),
+                                     rate_hz) for g in (0.5, 0.25)]
     keys = [f"{f:g}" for f in target_hz]
+    # the main design first; each trade-off margin then starts from every design so far, and
+    # every margin keeps the best design found for it (a design for a larger margin is a
+    # feasible candidate for a smaller one, and may beat a search that got stuck)
+    designs: dict[float, Design] = {}
+    order = sorted({*tradeoff_margins, min_return_difference},
+                   key=lambda r: (r != min_return_difference, abs(r - min_return_difference)))
+    for rd in order:
+        main = rd == min_return_difference
+        st = starts + [from_params(d.ctrl, rate_hz) for d in designs.values()]
+        designs[rd] = _design(ps, base, st, allowed, rd, seed, maxiter if main else maxiter // 3,
+                              800 if main else 300)
+    for rd in designs:
+        costs = [(_cost(d.ctrl, ps, allowed, rd), i) for i, d in enumerate(designs.values())]
+        best = list(designs.values())[min(costs)[1]]
+        if best is not designs[rd]:
+            designs[rd] = summarize_design(best.ctrl, ps, allowed, rd)
+    design = designs[min_return_difference]
     met = design.feasible and design.score <= 1.0 + 1e-9
     # check on fresh interior samples (seed + 1): not used by the search
     chk_pts = design_points(nominal, ranges, n_check, seed + 1)[3 ** len(ranges):]
@@ -350,16 +369,10 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
     check = {"samples": len(chk_pts), "all_stable": chk.all_stable, "worst_rd": chk.worst_rd,
              "worst_iso_pct": {k: float(100 * (1 - t))
                                for k, t in zip(keys, chk.worst_abs_t, strict=True)}}
-    tradeoff: list[dict[str, Any]] = []
-    for rd in sorted({*tradeoff_margins, min_return_difference}):
-        if rd == min_return_difference:
-            d = design
-        else:
-            d = _design(ps, base, [from_params(design.ctrl, rate_hz), x_base], allowed, rd,
-                        seed, maxiter // 3, 300)
-        tradeoff.append({"min_return_difference": rd, "feasible": d.feasible,
-                         "worst_rd": d.worst_rd, "worst_iso_pct": d.worst_iso_pct,
-                         "nominal_iso_pct": d.nominal_iso_pct})
+    tradeoff: list[dict[str, Any]] = [
+        {"min_return_difference": rd, "feasible": d.feasible, "worst_rd": d.worst_rd,
+         "worst_iso_pct": d.worst_iso_pct, "nominal_iso_pct": d.nominal_iso_pct}
+        for rd, d in sorted(designs.items())]
     if met:
         verdict = (f"every target met at every design point with min|1+L| >= "
                    f"{min_return_difference:g}")
