@@ -14,8 +14,6 @@
   one that is the newest is taken.  With
   ``enabled = False`` (lifecycle state not ACTIVE) the output ramps to zero the same way and
   commands are ignored.
-* :class:`FeedbackSupervisor` (controller): notices missing or interrupted feedback.
-* :class:`GroundSupervisor` (controller): notices a silent or frozen ground sensor.
 * :class:`Rejections`: counts of dropped messages per topic with the last reason.
 """
 
@@ -191,109 +189,6 @@ class CommandHold:
             if self.events and self.tripped:
                 self.events[-1]["safe_at_ns"] = now_ns
         return self.output_a
-
-
-@dataclass
-class FeedbackSupervisor:
-    """Controller side: is feedback arriving, and does the next sample follow the last one?
-
-    Args:
-        period_ns: feedback sample period [ns].
-        timeout_periods: no feedback for this many periods (steady clock) = lost; a stamp
-            more than this many periods after the previous one = a gap.
-    """
-
-    period_ns: int
-    timeout_periods: float = 10.0
-    last_arrival_ns: int | None = None
-    last_stamp_ns: int | None = None
-    lost: bool = False
-    losses: int = 0
-    gaps: int = 0
-
-    def check(self, now_ns: int) -> bool:
-        """Timer: True exactly when feedback has just been found lost."""
-        if self.lost or self.last_arrival_ns is None:
-            return False
-        if now_ns - self.last_arrival_ns > self.timeout_periods * self.period_ns:
-            self.lost = True
-            self.losses += 1
-            return True
-        return False
-
-    def arrived(self, stamp_ns: int, now_ns: int) -> bool:
-        """A feedback sample; True if the controller must re-initialise before using it
-        (feedback had been lost, or the stamps jumped by more than the timeout)."""
-        gap = (self.lost or (self.last_stamp_ns is not None
-                             and stamp_ns - self.last_stamp_ns
-                             > self.timeout_periods * self.period_ns))
-        self.gaps += gap
-        self.lost = False
-        self.last_arrival_ns, self.last_stamp_ns = now_ns, stamp_ns
-        return gap
-
-
-@dataclass
-class GroundSupervisor:
-    """Controller side: a silent (no new sample) or frozen (same value) ground sensor.
-
-    Args:
-        period_ns: ground sample period [ns].
-        timeout_periods: newest sample older than this many periods at a feedback sample =
-            silent.
-        frozen_samples: this many identical consecutive values = frozen (0: off).
-    """
-
-    period_ns: int
-    timeout_periods: float = 5.0
-    frozen_samples: int = 500
-    newest_stamp_ns: int | None = None
-    last_value: float | None = None
-    same: int = 0
-    fault: str = ""
-    faults: int = 0
-
-    def sample(self, stamp_ns: int, value: float) -> None:
-        """An accepted (finite, newer) ground sample."""
-        self.newest_stamp_ns = stamp_ns
-        self.same = self.same + 1 if value == self.last_value else 0
-        self.last_value = value
-
-    def at_feedback(self, stamp_ns: int) -> str:
-        """The ground fault at feedback sample ``stamp_ns`` ('' = none, 'silent', 'frozen')."""
-        if self.newest_stamp_ns is None:
-            fault = ""  # never had a sample: nothing to compensate yet
-        elif stamp_ns - self.newest_stamp_ns > self.timeout_periods * self.period_ns:
-            fault = "silent"
-        elif self.frozen_samples > 0 and self.same >= self.frozen_samples:
-            fault = "frozen"
-        else:
-            fault = ""
-        if fault and not self.fault:
-            self.faults += 1
-        self.fault = fault
-        return fault
-
-
-@dataclass
-class Fade:
-    """A residual that ramps linearly to zero over ``duration_s`` (sample by sample)."""
-
-    dt_s: float
-    duration_s: float = 0.1
-    value: float = 0.0
-    _step: float = 0.0
-
-    def start(self, value: float) -> None:
-        self.value = value
-        self._step = abs(value) * self.dt_s / self.duration_s
-
-    def next(self) -> float:
-        """The residual for this sample (then one step closer to zero)."""
-        out = self.value
-        v = self.value
-        self.value = max(v - self._step, 0.0) if v > 0.0 else min(v + self._step, 0.0)
-        return out
 
 
 @dataclass

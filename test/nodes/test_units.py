@@ -56,8 +56,8 @@ def test_deadline_loop_keeps_absolute_deadlines() -> None:
     assert abs(loop.stats.snapshot().rate_hz - 1000.0) < 50.0
 
 
-def test_feedback_and_ground_supervisors() -> None:
-    from hydro_iso.nodes.watchdog import Fade, FeedbackSupervisor, GroundSupervisor
+def test_feedback_supervisor_and_fade() -> None:
+    from hydro_iso.core.command import Fade, FeedbackSupervisor
 
     fb = FeedbackSupervisor(MS, timeout_periods=50)
     assert not fb.arrived(0, 0) and not fb.check(49 * MS)
@@ -65,16 +65,6 @@ def test_feedback_and_ground_supervisors() -> None:
     assert fb.arrived(60 * MS, 60 * MS) and not fb.lost  # resumed: re-initialise
     assert not fb.arrived(61 * MS, 61 * MS)
     assert fb.arrived(200 * MS, 62 * MS)  # stamps jumped: samples missed
-
-    g = GroundSupervisor(MS, timeout_periods=5, frozen_samples=3)
-    assert g.at_feedback(0) == ""  # never had a sample
-    g.sample(0, 0.1)
-    assert g.at_feedback(5 * MS) == "" and g.at_feedback(6 * MS) == "silent"
-    for k in range(1, 4):
-        g.sample(6 * MS + k, 0.1)
-    assert g.at_feedback(7 * MS) == "frozen" and g.faults == 1  # one fault episode
-    g.sample(8 * MS, 0.2)
-    assert g.at_feedback(8 * MS) == ""
 
     fade = Fade(1e-3, duration_s=0.01)
     fade.start(-1.0)
