@@ -199,7 +199,7 @@ def check_known(values: Mapping[str, Any], node: str, where: str) -> None:
     known: set[str] = {"use_sim_time"}
     for cls in NODE_SECTIONS.get(node, ()):
         known |= {f.name for f in fields(cls)}
-    extra = {"case", "controller", "mode", "seed", "deadline_periods"}
+    extra = {"case", "controller", "mode", "seed"}
     check_keys(values, known | extra, where, f"parameter of {node}")
 
 
