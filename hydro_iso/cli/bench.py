@@ -342,7 +342,9 @@ def bench_baseline(seconds: float, domain: int) -> dict[str, Any]:
 
 
 def _diagnostics_by_node(bag: Path) -> dict[str, dict[str, str]]:
-    """The last /diagnostics values of each node in a bag (hardware_id -> key -> value)."""
+    """The last /diagnostics values of each node in a bag (hardware_id -> key -> value); for a
+    loop node the last status with a finite ``on_time_pct`` (a status sent after its loop
+    ended, e.g. at shutdown, has no cycles to report)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
 
@@ -353,8 +355,20 @@ def _diagnostics_by_node(bag: Path) -> dict[str, dict[str, str]]:
         for m in r.messages(["/diagnostics"]):
             msg = deserialize_message(m.data, DiagnosticArray)
             for st in msg.status:
-                last[st.hardware_id or st.name] = {kv.key: kv.value for kv in st.values}
+                values = {kv.key: kv.value for kv in st.values}
+                name = st.hardware_id or st.name
+                if name in last and "on_time_pct" in last[name] and not _finite(
+                        values.get("on_time_pct", "nan")):
+                    continue
+                last[name] = values
     return last
+
+
+def _finite(text: str) -> bool:
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
 
 
 def _bag_drops(bag: Path) -> int:
@@ -374,9 +388,11 @@ def _loop_run(mode: str, rate_hz: float, controller: str, seconds: float, domain
 
     from hydro_iso.cli.run import RunOptions, run_closed_loop
 
+    # wall-time limit: start-up alone took 20-30 s with other sessions loading the machine
+    limit_s = 90.0 + (seconds * rate_hz / 100.0 if mode == "lockstep" else 2.0 * seconds)
     out = run_closed_loop(RunOptions(
         "case2", mode, duration_s=seconds, rate_hz=rate_hz,  # type: ignore[arg-type]
-        controller=controller, record=record, work_dir=work,
+        controller=controller, record=record, work_dir=work, timeout_s=limit_s,
         env={**(env or {}), "ROS_DOMAIN_ID": str(domain),
              "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}))  # scheduling: the nodes' roles
     if out.error and out.error.startswith("plant exited early (0)") and out.summary is not None:

@@ -299,8 +299,12 @@ class RecorderNode(Node):
                     seq = info["publication_sequence_number"] or 0
                     writer.write(tid, data, rx, info["source_timestamp"] or rx, seq)
                     if seq:
-                        if rec.publishers == 1 and rec.last_seq >= 0 and seq > rec.last_seq + 1:
-                            rec.dropped += seq - rec.last_seq - 1
+                        if rec.publishers == 1 and rec.last_seq >= 0:
+                            if seq > rec.last_seq + 1:
+                                rec.dropped += seq - rec.last_seq - 1
+                            elif seq <= rec.last_seq:  # a second writer the graph had not
+                                rec.publishers = 2  # shown yet (/rosout at start-up): its
+                                rec.dropped = 0  # interleaved numbers were no gaps
                         rec.last_seq = seq
                     taken += 1
         if clock is not None and clock != self._clock_written:
