@@ -12,6 +12,8 @@ HELP = "play a bag (this project's or ros2 bag's): republish its messages with o
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_play_arguments(parser)
+    parser.add_argument("--json", action="store_true",
+                        help="print what was published as one JSON object")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -22,4 +24,4 @@ def run(args: argparse.Namespace) -> int:
         return 2
     from hydro_iso.nodes.player import run as run_player
 
-    return run_player(config)
+    return run_player(config, as_json=args.json)

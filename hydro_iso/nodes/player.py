@@ -14,6 +14,7 @@ project's and real rosbag2 bags alike; a topic whose type is not installed is re
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 import threading
@@ -210,7 +211,8 @@ def _print_progress(p: PlaybackProgress) -> None:
     sys.stderr.flush()
 
 
-def run(config: PlayerConfig, ros_args: Sequence[str] | None = None) -> int:
+def run(config: PlayerConfig, ros_args: Sequence[str] | None = None,
+        as_json: bool = False) -> int:
     """Play until the end or SIGINT/SIGTERM; returns a process exit code (0, also when stopped
     by a signal, or 2 for a bag that cannot be played: a user error, as for argparse and the
     other subcommands).
@@ -236,6 +238,7 @@ def run(config: PlayerConfig, ros_args: Sequence[str] | None = None) -> int:
     context = Context()
     tty = sys.stderr.isatty()
     published = 0
+    topics: dict[str, str] = {}
     try:
         rclpy.init(args=list(ros_args) if ros_args else None, context=context)
         try:
@@ -254,13 +257,18 @@ def run(config: PlayerConfig, ros_args: Sequence[str] | None = None) -> int:
     finally:
         if node is not None:
             published = node.published
+            topics = node.topics
             node.destroy_node()
         context.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     if tty:
         sys.stderr.write("\n")
-    print(f"published {published} messages from {config.bag}")
+    if as_json:
+        print(json.dumps({"bag": str(config.bag), "published": published,
+                          "topics": topics}, allow_nan=False))
+    else:
+        print(f"published {published} messages from {config.bag}")
     return 0
 
 

@@ -141,3 +141,13 @@ def test_record_json_after_sigint(tmp_path: Path) -> None:
     with BagReader(bag) as r:
         assert res["messages"] == r.message_count and res["topics"] == len(r.topics)
     assert "recorded" in err  # the recorder's own summary line went to stderr
+
+
+def test_play_json(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain()))
+    info = strict(capsys, ["bag", "info", str(RECORDED), "--json"])
+    (want,) = [t["message_count"] for t in info["topics"] if t["name"] == "/joint_states"]
+    res = strict(capsys, ["play", str(RECORDED), "--rate", "20", "--topics", "/joint_states",
+                          "--json"])
+    assert res["topics"] == {"/joint_states": "/joint_states"}
+    assert res["published"] == want == 1000, res
