@@ -118,7 +118,11 @@ def detect_period(current: FloatArray, rate_hz: float, lo_s: float = 0.05,
     ac = np.fft.irfft(spec * np.conj(spec))[:n]
     overlap = n - np.arange(n)
     ac = ac / np.maximum(overlap, 1)
-    k = lo + int(np.argmax(ac[lo:hi + 1]))
+    # every multiple of the period matches as well as the period itself: take the shortest lag
+    # that matches (to rounding) as well as the best one
+    window = ac[lo:hi + 1]
+    best = float(np.max(window))
+    k = lo + int(np.argmax(window >= best - 1e-6 * abs(best)))
     seg = x[k:]
     err = float(np.sqrt(np.mean((seg - x[: seg.size]) ** 2)))
     return k if err <= 1e-3 * float(np.sqrt(np.mean(x * x))) + 1e-15 else 0
