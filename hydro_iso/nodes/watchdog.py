@@ -159,7 +159,10 @@ class CommandHold:
                     self._offset_a *= math.exp(-elapsed_ns * 1e-9 / (0.2 * self.ramp_s))
                     if abs(self._offset_a) < 1e-6 * self.full_scale_a:
                         self._offset_a = 0.0
-                self.output_a = self.newest_a + self._offset_a
+                # the offset decays towards a command that may sit at full scale: the sum
+                # never leaves the valve's range
+                lim = self.full_scale_a
+                self.output_a = min(max(self.newest_a + self._offset_a, -lim), lim)
                 if self.resumed_at_ns == now_ns:
                     self.resume_step_a = self.output_a - before
                     if self.events and not self.events[-1]["resumed_at_ns"]:

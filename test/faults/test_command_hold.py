@@ -137,3 +137,13 @@ def test_a_stall_of_the_plant_itself_does_not_trip_the_watchdog() -> None:
     assert [hold.latch(k * MS) for k in range(1201, 1301)] == [0.01] * 100
     assert hold.latch(1301 * MS) < 0.01 and hold.trips == 1  # 101 ms unanswered: trips
     assert hold.trip_after_command_ns == 1301 * MS - (199 * MS + MS // 2)
+
+
+def test_bumpless_resumption_towards_full_scale_stays_within_full_scale() -> None:
+    """The first command (-10 mA, approached from 0 A: offset +10 mA) is followed at once by a
+    full-scale one: newest + decaying offset never exceeds full scale (found by hypothesis:
+    0.02 A + 7e-8 A)."""
+    hold = CommandHold(MS, timeout_periods=100.0, ramp_s=0.05, full_scale_a=0.02)
+    outs = resumed(hold, -0.01, range(2)) + resumed(hold, 0.02, range(2, 300))
+    assert max(abs(o) for o in outs) <= 0.02
+    assert outs[2] == 0.02 and outs[-1] == 0.02
