@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import signal
+import sys
 import threading
 import time
 from collections import deque
@@ -429,7 +430,17 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
-    """Record until SIGINT/SIGTERM, then finalise the bag; returns a process exit code."""
+    """Record until SIGINT/SIGTERM, then finalise the bag; returns a process exit code.
+
+    The calling thread (and so the middleware's threads created after it) runs SCHED_FIFO at
+    the recorder's role priority, below the loop nodes (:data:`~hydro_iso.nodes.spin.
+    ROLE_RT_PRIORITY`), where permitted."""
+    from hydro_iso.nodes.spin import default_rt_priority, set_realtime_priority
+
+    priority = default_rt_priority("recorder")
+    problem = set_realtime_priority(priority) if priority > 0 else None
+    if problem is not None:
+        print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
     context = Context()
     rclpy.init(args=list(ros_args) if ros_args else None, context=context)
     try:
@@ -473,8 +484,6 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``hydro_iso_recorder``: same options as ``hydro-iso record``."""
-    import sys
-
     all_args = list(sys.argv if argv is None else argv)
     parser = argparse.ArgumentParser(prog="hydro_iso_recorder", description=__doc__.split("\n")[0])
     add_record_arguments(parser)

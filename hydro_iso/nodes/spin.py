@@ -70,8 +70,12 @@ RT_PRIORITY_ENV = "HYDRO_ISO_RT_PRIORITY"
 #: SCHED_FIFO priority of each loop node's process by role.  The plant is the loop's clock (as
 #: hardware would be) and above the others; the controller is on the critical path (it must
 #: answer sample k before sample k+1); the ground emulator publishes its samples 0.5 ms ahead.
-#: Roles not listed (recorder, player) run with normal scheduling: below every loop thread.
-ROLE_RT_PRIORITY: Mapping[str, int] = {"plant": 30, "controller": 28, "ground_emulator": 26}
+#: The recorder runs below every loop thread but above normal processes: at normal scheduling,
+#: behind three SCHED_FIFO loop nodes on 2 cores, it lost 19-81 % of /joint_states whenever
+#: anything else ran (its readers' queues overflow).  Roles not listed (player) run with normal
+#: scheduling.
+ROLE_RT_PRIORITY: Mapping[str, int] = {"plant": 30, "controller": 28, "ground_emulator": 26,
+                                       "recorder": 20}
 RT_PRIORITY_PARAM = "rt_priority"
 EXECUTOR_ENV = "HYDRO_ISO_EXECUTOR"  # events (default) | single, for comparisons
 GC_ENV = "HYDRO_ISO_GC"  # freeze (default) | manual | default
