@@ -39,7 +39,7 @@ controller:
     feedforward_lead_s: 0.00036
     output_limit_v: 10.0
     control_rate_hz: 1000.0
-    pinned_limit_s: 0.05
+    pinned_limit_s: 0.5
     accel_sensitivity: 1.0
     accel_noise_m_s2: 0.0
     accel_bandwidth_hz: 0.0

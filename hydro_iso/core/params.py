@@ -226,10 +226,11 @@ class ControllerParams(Validated):
                               lo_open=True)
     control_rate_hz: float = p(1000.0, "Hz", "control (and plant sample) rate", 1.0, 1e5,
                                read_only=True)
-    pinned_limit_s: float = p(0.05, "s", "output at its limit for longer than this = a "
+    pinned_limit_s: float = p(0.5, "s", "output at its limit for longer than this = a "
                               "command out of its physical range: WARN and a bumpless restart "
-                              "of the command generator (one period of the 20 Hz case-2 "
-                              "motion)", 0.0, 1e3, lo_open=True)
+                              "of the command generator (a motion beyond the valve's reach "
+                              "saturates it for up to half of each period: 0.1 s at 5 Hz)",
+                              0.0, 1e3, lo_open=True)
 
     def check_consistency(self) -> None:
         nyquist = 0.5 * self.control_rate_hz

@@ -221,9 +221,9 @@ def test_command_out_of_physical_range_restarts() -> None:
 
 
 def test_pinned_output_restarts_the_command_generator() -> None:
-    """The PID output at its limit for longer than pinned_limit_s (50 ms): a restart; the
+    """The PID output at its limit for longer than pinned_limit_s (here 50 ms): a restart; the
     kept residual is at most the command the feedforward can pass unsaturated."""
-    ctrl = ControllerParams()
+    ctrl = ControllerParams(pinned_limit_s=0.05)
     c = path_of(ctrl=ctrl)
     n = 0
     for k in range(200):  # a stroke stuck far off: the output saturates
