@@ -17,7 +17,7 @@ from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
 from hydro_iso.core.params import PlantParams
-from hydro_iso.nodes import convert, processes, qos
+from hydro_iso.nodes import convert, processes, qos, spin
 from hydro_iso.nodes.timing import DeadlineLoop, wall_offset_ns
 from hydro_iso.nodes.watchdog import CommandHold
 from hydro_iso.testing.plant_contract import ContractConfig, check_plant_contract
@@ -136,6 +136,7 @@ def test_controller_runs_unchanged_against_the_driver(ros_context: Any, executor
     args = ["--ros-args", "-p", "case:=case1"]
     procs = [processes.start(name, [*processes.executable(f"hydro_iso_{name}"), *args],
                              tmp_path, env) for name in ("ground_emulator", "controller")]
+    rt: str | None = "not set"
     try:
         # the "hardware" comes up once the controller is there: the ground motion starts at
         # the driver's first sample and the controller must integrate it from its start
@@ -147,6 +148,11 @@ def test_controller_runs_unchanged_against_the_driver(ros_context: Any, executor
         t_ready = time.monotonic()
         while time.monotonic() < t_ready + 0.5:
             executor.spin_once(timeout_sec=0.05)
+        # the "hardware" driver runs at the plant's role priority, above the controller and
+        # the ground emulator, as a driver would: its executor (this thread) and its sample
+        # thread (created below, inheriting it); at normal scheduling behind the SCHED_FIFO
+        # controller it took only ~84 % of the commands (KEEP_LAST 1)
+        rt = spin.set_realtime_priority(spin.ROLE_RT_PRIORITY["plant"])
         driver = StandInDriver(context=ros_context)
         executor.add_node(driver)
         t_driver = time.monotonic()
@@ -155,6 +161,8 @@ def test_controller_runs_unchanged_against_the_driver(ros_context: Any, executor
             assert all(p.running() for p in procs), [p.output() for p in procs]
         names = {n for n, _ in probe.get_topic_names_and_types()}
     finally:
+        if rt is None:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         codes = processes.stop_all(procs)
     assert len(stroke) >= 2000, [p.output() for p in procs]
     assert codes == {"ground_emulator": 0, "controller": 0}, [p.output() for p in procs]
