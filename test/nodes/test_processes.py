@@ -388,7 +388,8 @@ def test_the_transport_and_priority_are_chosen_before_rclpy_init(tmp_path: Path,
     assert os.environ[spin.TRANSPORTS_ENV] == "SHM"
 
     assert spin.default_rt_priority("plant", {}) == spin.ROLE_RT_PRIORITY["plant"]
-    assert spin.default_rt_priority("recorder", {}) == 0
+    assert spin.default_rt_priority("recorder", {}) == spin.ROLE_RT_PRIORITY["recorder"] == 20
+    assert spin.default_rt_priority("player", {}) == 0  # not a loop role: normal scheduling
     assert spin.default_rt_priority("plant", {spin.RT_PRIORITY_ENV: "12"}) == 12
     for bad in ("x", "-1", "100"):
         with pytest.raises(ValueError, match="expected an integer in 0-99"):
