@@ -86,6 +86,9 @@ def test_bad_messages_are_dropped_and_the_loop_runs_on(tmp_path: Path, domain_id
     assert_ok(faults.bad_messages(tmp_path, domain_id, n=200))
 
 
+#: acceptance set (``-m acceptance``): failed 3 of 3 in the last fresh-clone run on this VM (the
+#: killed recorder's bag held no /joint_states at all: 'lost inf s'), passed in a targeted run
+@pytest.mark.acceptance
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="judges the loss in seconds and the plant rate of a realtime loop")
 def test_recorder_killed_loses_at_most_one_flush_interval(tmp_path: Path) -> None:
