@@ -98,6 +98,9 @@ def test_recorder_killed_loses_at_most_one_flush_interval(tmp_path: Path) -> Non
     assert r.measured["sequence_gaps"] == 0
 
 
+#: acceptance set (``-m acceptance``): failed 3 of 3 in the last fresh-clone run on this VM
+#: (recorder 2.7 s to stop, 973 commands in the second after its exit), passed in the two before
+@pytest.mark.acceptance
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="judges the time to stop and the plant rate of a realtime loop")
 def test_disk_full_stops_the_recorder_and_the_loop_runs_on(tmp_path: Path) -> None:

@@ -88,6 +88,9 @@ def realtime_probe_context(domain_id: int) -> Iterator[tuple[Any, Any, Any]]:
         ctx.try_shutdown()
 
 
+#: acceptance set (``-m acceptance``): failed 3 of 3 in the last fresh-clone run on this VM
+#: (the probe got 844 of 1000 /joint_states samples in a second), passed in the three before
+@pytest.mark.acceptance
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="realtime loop as processes on 2 shared cores: a stalled DDS peer or a "
                           "late wakeup spoils the rates and isolation of one run")
