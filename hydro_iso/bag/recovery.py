@@ -191,6 +191,16 @@ def _rewrite(path: Path, serialized_metadata: str) -> Path:
     return tmp
 
 
+def _old_metadata(bag: Path) -> BagMetadata | None:
+    """The bag's metadata.yaml before recovery, or None if it is missing or unreadable."""
+    if not (bag / METADATA_FILE).exists():
+        return None
+    try:
+        return read_metadata(bag)
+    except BagReadError:
+        return None
+
+
 def recover(bag_dir: str | Path, *, keep_partial: bool = True) -> RecoveryReport:
     """Recover ``bag_dir`` in place and rewrite its ``metadata.yaml``.
 
@@ -211,12 +221,7 @@ def recover(bag_dir: str | Path, *, keep_partial: bool = True) -> RecoveryReport
         return _recover_db3(bag)
     if not paths:
         raise BagReadError(bag, "no .mcap or .db3 file to recover")
-    old: BagMetadata | None = None
-    if (bag / METADATA_FILE).exists():
-        try:
-            old = read_metadata(bag)
-        except BagReadError:
-            old = None
+    old = _old_metadata(bag)
     topics: dict[str, _TopicAcc] = {}
     scans = [_scan(p, topics) for p in paths]
     with_msgs = [s for s in scans if s.count]
@@ -273,12 +278,7 @@ def _recover_db3(bag: Path) -> RecoveryReport:
     from hydro_iso.bag.reader import BagReader
     from hydro_iso.bag.sqlite import Db3File
 
-    old: BagMetadata | None = None
-    if (bag / METADATA_FILE).exists():
-        try:
-            old = read_metadata(bag)
-        except BagReadError:
-            old = None
+    old = _old_metadata(bag)
     (bag / METADATA_FILE).unlink(missing_ok=True)  # the files decide which files there are
     try:
         with BagReader(bag) as reader:
