@@ -1,5 +1,6 @@
-# Defaults for every node, generated from the parameter schema (hydro_iso/core/params.py).
-# A test keeps this file equal to the schema: change the schema, then regenerate with
+# Defaults for every node, generated from the parameter schema (hydro_iso/core/params.py);
+# docs/parameters.md describes each.  A test keeps this file equal to the schema: change the
+# schema, then regenerate with
 #   .venv/bin/python -c 'import hydro_iso.config as c; c.write_defaults()'
 plant:
   ros__parameters:
@@ -25,7 +26,21 @@ plant:
     rate_hz: 1000.0
     duration_s: 3.0
     steady_start_s: 1.5
-    substeps: 2.0
+    substeps: 2
+    plant: nonlinear
+    mode: realtime
+    ground_input: sim
+    stop_at_duration: false
+    log_file: ''
+    keep_log: false
+    watchdog_timeout_s: 0.1
+    watchdog_ramp_s: 0.05
+    start_timeout_s: 3.0
+    min_subscribers: -1
+    start_delay_s: 0.3
+    spin_wait_us: 50.0
+    max_stamp_skew_s: 1.0
+    autostart: true
 controller:
   ros__parameters:
     kp: 0.364
@@ -49,8 +64,20 @@ controller:
     restart_highpass_hz: 20.0
     restart_relax_s: 4.0
     restart_ramp_s: 0.15
-    gap_fill_samples: 1.0
-    seed: 1.0
+    gap_fill_samples: 1
+    seed: 1
+    stroke_limit_m: 0.0001
+    transducer_v_per_m: 8000.0
+    valve_driver_a_per_v: 0.002
+    enabled: true
+    mode: realtime
+    log_file: ''
+    keep_log: false
+    feedback_timeout_periods: 50.0
+    ground_timeout_periods: 50.0
+    ground_frozen_samples: 20
+    ground_fade_s: 0.1
+    max_stamp_skew_s: 1.0
 ground_emulator:
   ros__parameters:
     accel_sensitivity: 1.0
@@ -62,5 +89,12 @@ ground_emulator:
     restart_highpass_hz: 20.0
     restart_relax_s: 4.0
     restart_ramp_s: 0.15
-    gap_fill_samples: 1.0
-    seed: 1.0
+    gap_fill_samples: 1
+    seed: 1
+    case: case2
+    duration_s: 0.0
+    mode: realtime
+    motion_start: first_joint_state
+    spin_wait_us: 0.0
+    sample_lead_us: 500.0
+    ground_bag: ''

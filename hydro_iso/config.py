@@ -27,22 +27,22 @@ import yaml
 
 from hydro_iso.core.ground import GroundMotion, GroundSpecError, from_dict
 from hydro_iso.core.params import (
+    NODE_SCHEMA,
     ControllerParams,
     LoopParams,
     ParameterError,
     PlantParams,
+    ProcessParams,
     SensorParams,
     from_mapping,
-    specs,
+    node_specs,
+    parameters_markdown,
 )
 
 T = TypeVar("T")
 
-NODE_SECTIONS: dict[str, tuple[type, ...]] = {
-    "plant": (PlantParams, LoopParams),
-    "controller": (ControllerParams, SensorParams),
-    "ground_emulator": (SensorParams,),
-}
+ROS_OWN_PARAMETERS: Final = frozenset({"use_sim_time", "start_type_description_service"})
+"""Parameters rclpy declares on every node itself (not in the schema)."""
 
 
 class ConfigError(ValueError):
@@ -196,11 +196,21 @@ def pick(cls: type[T], values: Mapping[str, Any], where: str) -> T:
 
 
 def check_known(values: Mapping[str, Any], node: str, where: str) -> None:
-    known: set[str] = {"use_sim_time"}
-    for cls in NODE_SECTIONS.get(node, ()):
-        known |= {f.name for f in fields(cls)}
-    extra = {"case", "controller", "mode", "seed"}
-    check_keys(values, known | extra, where, f"parameter of {node}")
+    """Every name in ``values`` is a parameter of ``node`` (:data:`NODE_SCHEMA`) and its value
+    has the parameter's type and range.
+
+    Raises:
+        ConfigError: naming the file, the parameter and (for an unknown name) a suggestion.
+    """
+    declared = node_specs(node)
+    check_keys(values, set(declared) | ROS_OWN_PARAMETERS, where, f"parameter of {node}")
+    for name, value in values.items():
+        if name in declared:
+            try:
+                spec = declared[name][0]
+                spec.check(name, spec.coerce(value))
+            except ParameterError as err:
+                raise ConfigError(f"{where}: {err}") from err
 
 
 @dataclass(frozen=True)
@@ -213,11 +223,12 @@ class Settings:
 def load_settings(path: Path | None = None) -> Settings:
     path = path or config_dir() / "hydro_iso.yaml"
     data = read_yaml(path)
-    check_sections(data, tuple(NODE_SECTIONS), str(path))
+    check_sections(data, tuple(NODE_SCHEMA), str(path))
     plant_vals = ros_parameters(data, "plant", str(path))
     ctrl_vals = ros_parameters(data, "controller", str(path))
-    ros_parameters(data, "ground_emulator", str(path))
-    for node, vals in (("plant", plant_vals), ("controller", ctrl_vals)):
+    ground_vals = ros_parameters(data, "ground_emulator", str(path))
+    for node, vals in (("plant", plant_vals), ("controller", ctrl_vals),
+                       ("ground_emulator", ground_vals)):
         check_known(vals, node, str(path))
     return Settings(pick(PlantParams, plant_vals, str(path)),
                     pick(SensorParams, ctrl_vals, str(path)),
@@ -425,26 +436,42 @@ def load_case(name: str, duration_s: float | None = None, rate_hz: float | None 
     return Case(path.stem, motion, dur, steady)
 
 
-def defaults_document() -> dict[str, Any]:
-    """The content of ``config/hydro_iso.yaml`` generated from the schema."""
+def defaults_document(*, everything: bool = False) -> dict[str, Any]:
+    """The content of ``config/hydro_iso.yaml`` generated from the schema: every parameter of
+    every node (:data:`NODE_SCHEMA`) with its default, except ``rt_priority`` (its default
+    depends on the role; ``everything=True`` includes it, at 0)."""
     doc: dict[str, Any] = {}
-    for node, classes in NODE_SECTIONS.items():
+    for node, groups in NODE_SCHEMA.items():
         vals: dict[str, Any] = {}
-        for cls in classes:
-            vals.update({k: d for k, (_, d) in specs(cls).items()})
+        for group in groups:
+            if group.cls is ProcessParams and not everything:
+                continue
+            vals.update({k: d for k, (_, d) in group.specs().items()})
         doc[node] = {"ros__parameters": vals}
     return doc
 
 
 DEFAULTS_HEADER = """\
-# Defaults for every node, generated from the parameter schema (hydro_iso/core/params.py).
-# A test keeps this file equal to the schema: change the schema, then regenerate with
+# Defaults for every node, generated from the parameter schema (hydro_iso/core/params.py);
+# docs/parameters.md describes each.  A test keeps this file equal to the schema: change the
+# schema, then regenerate with
 #   .venv/bin/python -c 'import hydro_iso.config as c; c.write_defaults()'
 """
+
+PACKAGE_ROOT: Final = Path(__file__).resolve().parent.parent
+PARAMETER_DOCS_COMMAND: Final = (
+    ".venv/bin/python -c 'import hydro_iso.config as c; c.write_parameter_docs()'")
 
 
 def write_defaults(path: Path | None = None) -> Path:
     """Regenerate ``config/hydro_iso.yaml`` from the schema."""
-    path = path or Path(__file__).resolve().parent.parent / "config" / "hydro_iso.yaml"
+    path = path or PACKAGE_ROOT / "config" / "hydro_iso.yaml"
     path.write_text(DEFAULTS_HEADER + yaml.safe_dump(defaults_document(), sort_keys=False))
+    return path
+
+
+def write_parameter_docs(path: Path | None = None) -> Path:
+    """Regenerate ``docs/parameters.md`` from the schema (:func:`parameters_markdown`)."""
+    path = path or PACKAGE_ROOT / "docs" / "parameters.md"
+    path.write_text(parameters_markdown(PARAMETER_DOCS_COMMAND))
     return path

@@ -1,9 +1,16 @@
-"""The one parameter schema: every physical and controller parameter, declared once.
+"""The one parameter schema: every parameter of every node, declared once.
 
-Each field of the frozen dataclasses below carries a :class:`Spec` (unit, description, valid range,
-read-only flag).  The same specs give the YAML defaults in ``config/``, the ROS 2 parameter
-descriptors of the nodes and the validation messages.  All values are SI; pressures are gauge
-(relative to the tank line at atmospheric pressure), so absolute vacuum is -1.013e5 Pa.
+Each field of the frozen dataclasses below carries a :class:`Spec` (type, unit, description,
+valid range or choices, read-only flag).  The physical and controller groups
+(:class:`PlantParams`, :class:`ControllerParams`, :class:`SensorParams`, :class:`LoopParams`) are
+what the core computes with; the node groups (:class:`PlantNodeParams`,
+:class:`ControllerNodeParams`, :class:`GroundNodeParams`, :class:`ProcessParams`) hold the loop
+nodes' own settings (modes, logs, watchdog and supervision thresholds, start-up, scheduling).
+:data:`NODE_SCHEMA` says which groups each node declares.  The same specs give the YAML defaults
+in ``config/``, the ROS 2 parameter descriptors of the nodes (:mod:`hydro_iso.nodes.params`),
+``load_settings`` and the validation messages, and the tables of ``docs/parameters.md``
+(:func:`parameters_markdown`).  All values are SI; pressures are gauge (relative to the tank
+line at atmospheric pressure), so absolute vacuum is -1.013e5 Pa.
 
 Sources: Tab. 1 and the text of Wabner, Law, Ihlenfeldt (HSM2014).  K_Q is converted from the
 paper's 9.74e-5 m^3/s/mA to 9.74e-2 m^3/s/A.
@@ -21,9 +28,14 @@ class ParameterError(ValueError):
     """A parameter value is invalid; the message names the parameter, value and allowed range."""
 
 
+KINDS: tuple[type, ...] = (float, int, bool, str)
+"""The parameter types: ROS 2 DOUBLE, INTEGER, BOOL, STRING."""
+
+
 @dataclass(frozen=True)
 class Spec:
-    """Declaration of one parameter: unit, description, closed range ``[lo, hi]``."""
+    """Declaration of one parameter: unit, description, closed range ``[lo, hi]`` (numbers) or
+    ``choices`` (strings; empty: any string), and its type ``kind`` (one of :data:`KINDS`)."""
 
     unit: str
     description: str
@@ -31,9 +43,24 @@ class Spec:
     hi: float = math.inf
     lo_open: bool = False
     read_only: bool = False
+    kind: type = float
+    choices: tuple[str, ...] = ()
 
-    def check(self, name: str, value: float) -> None:
-        """Raise :class:`ParameterError` unless ``value`` is finite and in range."""
+    def check(self, name: str, value: Any) -> None:
+        """Raise :class:`ParameterError` unless ``value`` has the type and is in range.
+
+        A number is accepted for a float; for an int, a whole number (``2.0`` as well as ``2``).
+        """
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise ParameterError(f"{name} = {value!r} is not a boolean; allowed: true, false")
+            return
+        if self.kind is str:
+            if not isinstance(value, str):
+                raise ParameterError(f"{name} = {value!r} is not a string")
+            if self.choices and value not in self.choices:
+                raise ParameterError(f"{name} = {value!r}; allowed: {', '.join(self.choices)}")
+            return
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ParameterError(f"{name} = {value!r} is not a number ({self.unit})")
         if not math.isfinite(value):
@@ -43,16 +70,42 @@ class Spec:
             raise ParameterError(
                 f"{name} = {value:g} {self.unit} is out of range; allowed {self.range_text()}"
             )
+        if self.kind is int and value != int(value):
+            raise ParameterError(f"{name} = {value:g} {self.unit} is not a whole number; "
+                                 f"allowed integers in {self.range_text()}")
 
     def range_text(self) -> str:
+        """The allowed values as text: ``[lo, hi] unit``, the choices, or the type."""
+        if self.kind is bool:
+            return "true, false"
+        if self.kind is str:
+            return ", ".join(self.choices) if self.choices else "any string"
         left = "(" if self.lo_open else "["
         return f"{left}{self.lo:g}, {self.hi:g}] {self.unit}"
 
+    def coerce(self, value: Any) -> Any:
+        """``value`` in the parameter's type where that loses nothing (an int for a float, a
+        whole float for an int); anything else unchanged (:meth:`check` judges it)."""
+        if isinstance(value, bool):
+            return value
+        if self.kind is float and isinstance(value, int):
+            return float(value)
+        if (self.kind is int and isinstance(value, float) and math.isfinite(value)
+                and value == int(value)):
+            return int(value)
+        return value
 
-def p(default: float, unit: str, description: str, lo: float = -math.inf, hi: float = math.inf,
-      *, lo_open: bool = False, read_only: bool = False) -> Any:
-    """A dataclass field with its :class:`Spec` in the metadata."""
-    spec = Spec(unit, description, lo, hi, lo_open, read_only)
+
+def p(default: float | str, unit: str, description: str, lo: float = -math.inf,
+      hi: float = math.inf, *, lo_open: bool = False, read_only: bool = False,
+      choices: tuple[str, ...] = ()) -> Any:
+    """A dataclass field with its :class:`Spec` in the metadata; the type is the default's
+    (``2.0``: float, ``2``: int, ``True``: bool, ``"x"``: str)."""
+    kind = type(default)
+    if kind not in KINDS:
+        raise TypeError(f"parameter default {default!r}: expected one of float, int, bool, str")
+    spec = Spec(unit, description, lo, hi, lo_open, read_only, kind, choices)
+    spec.check("default", default)
     return field(default=default, metadata={"spec": spec})
 
 
@@ -64,13 +117,13 @@ def spec_of(cls: type, name: str) -> Spec:
     raise KeyError(name)
 
 
-def specs(obj_or_cls: Any) -> dict[str, tuple[Spec, float]]:
+def specs(obj_or_cls: Any) -> dict[str, tuple[Spec, Any]]:
     """Name -> (spec, default) for every parameter of a parameter dataclass."""
     cls = obj_or_cls if isinstance(obj_or_cls, type) else type(obj_or_cls)
-    out: dict[str, tuple[Spec, float]] = {}
+    out: dict[str, tuple[Spec, Any]] = {}
     for f in fields(cls):
         if "spec" in f.metadata and f.default is not MISSING:
-            out[f.name] = (f.metadata["spec"], float(f.default))
+            out[f.name] = (f.metadata["spec"], f.default)
     return out
 
 
@@ -92,6 +145,7 @@ T = TypeVar("T")
 
 def from_mapping(cls: type[T], values: Mapping[str, Any], *, where: str = "") -> T:
     """Build a parameter dataclass from a mapping, rejecting unknown names."""
+    declared = specs(cls)
     known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(values) - known)
     if unknown:
@@ -99,8 +153,7 @@ def from_mapping(cls: type[T], values: Mapping[str, Any], *, where: str = "") ->
         raise ParameterError(
             f"unknown parameter(s){ctx}: {', '.join(unknown)}; known: {', '.join(sorted(known))}"
         )
-    coerced = {k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
-               for k, v in values.items()}
+    coerced = {k: declared[k][0].coerce(v) if k in declared else v for k, v in values.items()}
     return cls(**coerced)
 
 
@@ -267,10 +320,10 @@ class SensorParams(Validated):
     restart_ramp_s: float = p(0.15, "s", "after every (re)start of the command generator and "
                               "every resumption of feedback its command ramps in linearly over "
                               "this time (0 = at once)", 0.0, 100.0)
-    gap_fill_samples: float = p(1.0, "samples", "up to this many lost ground samples are "
+    gap_fill_samples: int = p(1, "samples", "up to this many lost ground samples are "
                                 "interpolated; a longer gap restarts the command generator",
-                                0.0, 1000.0)
-    seed: float = p(1.0, "1", "noise seed", 0.0, 2**31)
+                                0, 1000)
+    seed: int = p(1, "1", "noise seed", 0, 2**31)
 
 
 PLANT_MODELS = ("linear", "nonlinear")
@@ -287,7 +340,7 @@ class LoopParams(Validated):
     rate_hz: float = p(1000.0, "Hz", "plant sample and control rate", 1.0, 1e5, read_only=True)
     duration_s: float = p(3.0, "s", "simulated time", 0.0, 1e5, lo_open=True)
     steady_start_s: float = p(1.5, "s", "start of the steady-state window for isolation", 0.0)
-    substeps: float = p(2.0, "1", "nonlinear plant integration sub-steps per sample", 1.0, 1000.0)
+    substeps: int = p(2, "1", "nonlinear plant integration sub-steps per sample", 1, 1000)
 
     def check_consistency(self) -> None:
         if self.steady_start_s >= self.duration_s:
@@ -305,3 +358,191 @@ def check_rate(rate_hz: float, plant: PlantParams, name: str = "rate_hz") -> Non
             f"{name} = {rate_hz:g} Hz is below twice the valve bandwidth "
             f"({valve_hz:.0f} Hz); allowed [{2 * valve_hz:.0f}, 1e+05] Hz"
         )
+
+
+RUN_MODES = ("realtime", "lockstep")
+"""``mode`` of every loop node: realtime (own deadline threads, wall clock) or lockstep (the
+plant publishes /clock; each node acts on the sample of the same stamp)."""
+
+
+@dataclass(frozen=True)
+class PlantNodeParams(Validated):
+    """The plant node's own settings: model, mode, watchdog, start-up, logs (all read-only)."""
+
+    plant: str = p(DEFAULT_PLANT_MODEL, "", "plant model: nonlinear (the supply pressure "
+                   "limits the chambers) | linear", choices=PLANT_MODELS)
+    mode: str = p("realtime", "", "realtime (deadline thread) | lockstep (publishes /clock)",
+                  choices=RUN_MODES)
+    ground_input: str = p("sim", "", "sim: ground from /sim/ground | none: ground at rest",
+                          choices=("sim", "none"))
+    stop_at_duration: bool = p(False, "", "end the node after duration_s")
+    log_file: str = p("", "", "write the per-sample log (.npz) here at exit ('' = none)")
+    keep_log: bool = p(False, "", "keep the per-sample log in memory (implied by log_file; "
+                       "off for long runs: memory grows ~0.6 kB per sample)")
+    watchdog_timeout_s: float = p(0.1, "s", "watchdog: a held valve command older than this "
+                                  "is taken for a dead controller and the current ramps to 0 A "
+                                  "(a held current only offsets the stroke by <= 13 um, so this "
+                                  "need only exceed the scheduler's worst gaps)", 0.0, 3600.0,
+                                  lo_open=True)
+    watchdog_ramp_s: float = p(0.05, "s", "watchdog: time to ramp full-scale current to 0 A "
+                               "(>> the 7 ms period of the machine mode: no transient)",
+                               0.0, 100.0, lo_open=True)
+    start_timeout_s: float = p(3.0, "s", "realtime: start without a /valve/commands publisher "
+                               "after this long", 0.0, 1e6)
+    min_subscribers: int = p(-1, "1", "matched /joint_states subscriptions to wait for before "
+                             "the first sample; -1: the loop's own readers (the controller, "
+                             "and in realtime with ground_input sim the ground emulator); add "
+                             "one for a recorder that must have the first sample", -1, 1000)
+    start_delay_s: float = p(0.3, "s", "wait this long once the peers are there (their other "
+                             "endpoints match meanwhile)", 0.0, 1e6)
+    spin_wait_us: float = p(50.0, "us", "busy-wait before each deadline", 0.0, 1e5)
+    max_stamp_skew_s: float = p(1.0, "s", "realtime: drop ground samples stamped further than "
+                                "this from the wall clock (0 = off)", 0.0, 1e9)
+    autostart: bool = p(True, "", "configure and activate at start-up (false: wait for "
+                        "lifecycle transitions)")
+
+
+@dataclass(frozen=True)
+class ControllerNodeParams(Validated):
+    """The controller node's own settings: mode, logs, fault supervision (all read-only)."""
+
+    enabled: bool = p(True, "", "false: passive mount, the controller commands 0 A")
+    mode: str = p("realtime", "", "realtime (newest ground sample) | lockstep (same stamp)",
+                  choices=RUN_MODES)
+    log_file: str = p("", "", "write the per-sample log (.npz) here at exit ('' = none)")
+    keep_log: bool = p(False, "", "keep the per-sample log in memory (implied by log_file; "
+                       "off for long runs: memory grows ~0.6 kB per sample)")
+    feedback_timeout_periods: float = p(50.0, "periods", "no /joint_states for this long = "
+                                        "feedback lost (PID reset, ERROR)", 1.0, 1e6)
+    ground_timeout_periods: float = p(50.0, "periods", "newest /ground/imu sample older than "
+                                      "this at a feedback sample = ground sensor silent",
+                                      1.0, 1e6)
+    ground_frozen_samples: int = p(20, "samples", "this many identical /ground/imu values = "
+                                   "frozen sensor (0 = off)", 0, 10**9)
+    ground_fade_s: float = p(0.1, "s", "ground fault, restart or resumption: the command ramps "
+                             "over this time", 0.0, 100.0, lo_open=True)
+    max_stamp_skew_s: float = p(1.0, "s", "realtime: drop samples stamped further than this "
+                                "from the wall clock (0 = off)", 0.0, 1e9)
+
+
+@dataclass(frozen=True)
+class GroundNodeParams(Validated):
+    """The ground emulator's own settings: the motion, mode and publishing (all read-only)."""
+
+    case: str = p("case2", "", "ground-motion preset (config/cases) or YAML file")
+    duration_s: float = p(0.0, "s", "length the random components are scaled over (0: the "
+                          "case's own duration_s)", 0.0, 1e5)
+    mode: str = p("realtime", "", "realtime (own deadline thread) | lockstep (follows /clock)",
+                  choices=RUN_MODES)
+    motion_start: str = p("first_joint_state", "", "realtime: t = 0 of the motion at the first "
+                          "/joint_states sample (first_joint_state) or at start-up (immediate)",
+                          choices=("first_joint_state", "immediate"))
+    spin_wait_us: float = p(0.0, "us", "busy-wait before each deadline", 0.0, 1e5)
+    sample_lead_us: float = p(500.0, "us", "realtime, phase-locked: publish each sample this "
+                              "long before its stamp", 0.0, 1e6)
+    ground_bag: str = p("", "", "replay the ground motion and accelerometer samples recorded "
+                        "in this bag instead of the case ('' = emulate the case)")
+
+
+@dataclass(frozen=True)
+class ProcessParams(Validated):
+    """Scheduling of a loop node's process (read-only; its default depends on the role)."""
+
+    rt_priority: int = p(0, "1", "SCHED_FIFO priority of this process's threads (0: normal "
+                         "scheduling); default by role: plant 30, controller 28, "
+                         "ground_emulator 26, or $HYDRO_ISO_RT_PRIORITY", 0, 99)
+
+
+@dataclass(frozen=True)
+class Group:
+    """A parameter dataclass as a node declares it: all fields or only ``names``, writable
+    (live changes through ``ros2 param set``) or read-only."""
+
+    cls: type
+    names: tuple[str, ...] | None = None
+    writable: bool = False
+
+    def specs(self) -> dict[str, tuple[Spec, Any]]:
+        """Name -> (spec, default) of the declared fields (read-only ones marked so)."""
+        out = {}
+        for name, (spec, default) in specs(self.cls).items():
+            if self.names is None or name in self.names:
+                out[name] = (spec if self.writable else replace(spec, read_only=True), default)
+        return out
+
+
+CONTROLLER_PLANT_CONSTANTS = ("transducer_v_per_m", "valve_driver_a_per_v", "stroke_limit_m")
+"""The plant parameters the controller needs (its signal chain and the stroke range)."""
+
+NODE_SCHEMA: dict[str, tuple[Group, ...]] = {
+    "plant": (Group(PlantParams), Group(LoopParams), Group(PlantNodeParams),
+              Group(ProcessParams)),
+    "controller": (Group(ControllerParams, writable=True), Group(SensorParams),
+                   Group(PlantParams, CONTROLLER_PLANT_CONSTANTS), Group(ControllerNodeParams),
+                   Group(ProcessParams)),
+    "ground_emulator": (Group(SensorParams), Group(GroundNodeParams), Group(ProcessParams)),
+}
+"""Every ROS parameter of each loop node (besides rclpy's own ``use_sim_time``), by group.
+The writable fields of a writable group stay writable; every other parameter is read-only."""
+
+
+def node_specs(node: str) -> dict[str, tuple[Spec, Any]]:
+    """Name -> (spec, default) of every parameter of ``node`` (a key of :data:`NODE_SCHEMA`)."""
+    out: dict[str, tuple[Spec, Any]] = {}
+    for group in NODE_SCHEMA[node]:
+        out.update(group.specs())
+    return out
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f"`{value!r}`" if value == "" else f"`{value}`"
+    return f"{value:g}"
+
+
+def _range_cell(spec: Spec) -> str:
+    if spec.kind is str:
+        return " \\| ".join(f"`{c}`" for c in spec.choices) if spec.choices else "any"
+    if spec.kind is bool:
+        return "true \\| false"
+    left = "(" if spec.lo_open else "["
+    return f"{left}{spec.lo:g}, {spec.hi:g}]"
+
+
+def parameters_markdown(regenerate: str) -> str:
+    """The parameter tables of ``docs/parameters.md``, one per node and group, from the schema;
+    ``regenerate`` is the command that rewrites the file (named in its header)."""
+    lines = [
+        "# Parameters",
+        "",
+        "<!-- Generated from the schema (hydro_iso/core/params.py) by",
+        f"     {regenerate}",
+        "     A test fails when this file differs from the schema: do not edit it by hand. -->",
+        "",
+        "Every ROS parameter of the three loop nodes, from the one schema in",
+        "`hydro_iso/core/params.py`. The same schema gives `config/hydro_iso.yaml`, the",
+        "parameter descriptors (`ros2 param describe`: type, description with the unit, range,",
+        "read-only) and the checks of `load_settings` and of every node at start-up. A value out",
+        "of range or of the wrong type is refused with the parameter, the value and the range.",
+        "An integer is accepted for a double; a whole double (`2.0`) for an integer at start-up.",
+        "Only the controller gains (`writable`) change live (`ros2 param set`, bumpless); every",
+        "other parameter is read-only and needs a restart. rclpy's own `use_sim_time` is not",
+        "listed. `rt_priority` is not in `config/hydro_iso.yaml`: its default depends on the",
+        "role (see [realtime.md](realtime.md)).",
+    ]
+    for node, groups in NODE_SCHEMA.items():
+        lines += ["", f"## {node}"]
+        for group in groups:
+            doc = (group.cls.__doc__ or "").strip().splitlines()[0]
+            subset = " (only the fields listed)" if group.names is not None else ""
+            lines += ["", f"### {group.cls.__name__}{subset}", "", doc, "",
+                      "| name | type | default | unit | range | access | description |",
+                      "|---|---|---|---|---|---|---|"]
+            for name, (spec, default) in group.specs().items():
+                access = "read-only" if spec.read_only else "writable"
+                desc = spec.description.replace("|", "\\|")
+                lines.append(f"| `{name}` | {spec.kind.__name__} | {_cell(default)} | "
+                             f"{spec.unit or '-'} | {_range_cell(spec)} | {access} | {desc} |")
+    return "\n".join(lines) + "\n"

@@ -50,7 +50,12 @@ from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
 from hydro_iso.core.command import GROUND_QUEUE_DEPTH, SupervisedController, Supervision
-from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
+from hydro_iso.core.params import (
+    ControllerNodeParams,
+    ControllerParams,
+    PlantParams,
+    SensorParams,
+)
 from hydro_iso.nodes import convert, qos, wire
 from hydro_iso.nodes.guard import InputGuard
 from hydro_iso.nodes.modes import check_mode
@@ -60,46 +65,27 @@ from hydro_iso.nodes.spin import run_node
 from hydro_iso.nodes.timing import PeriodStats, steady_clock, timing_status
 from hydro_iso.nodes.watchdog import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, Rejections
 
-PLANT_CONSTANTS = ("transducer_v_per_m", "valve_driver_a_per_v", "stroke_limit_m")
-_DEFAULTS = Supervision()
-
 
 class Controller(InputGuard, SchemaNode):
     """PID controller of the isolator (see the module docstring)."""
 
+    schema_role = "controller"
+
     def __init__(self, node_name: str = "controller", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.ctrl = self.declare_schema(ControllerParams, on_change=self._on_gains)
-        self.sensor = self.declare_schema(SensorParams, read_only=True)
-        self.plant_consts = self.declare_schema(PlantParams, read_only=True,
-                                                names=PLANT_CONSTANTS)
-        self.enabled = bool(self.declare_value(
-            "enabled", True, "false: passive mount, the controller commands 0 A"))
-        self.mode = check_mode(self.get_name(), self.declare_value(
-            "mode", "realtime", "realtime (newest ground sample) | lockstep (same stamp)"))
-        self.log_file = str(self.declare_value(
-            "log_file", "", "write the per-sample log (.npz) here at exit ('' = none)"))
-        self.keep_log = bool(self.log_file) or bool(self.declare_value(
-            "keep_log", False, "keep the per-sample log in memory (implied by log_file; off "
-            "for long runs: memory grows ~0.6 kB per sample)"))
-        self.feedback_timeout_periods = self.declare_number(
-            "feedback_timeout_periods", _DEFAULTS.feedback_timeout_periods,
-            "no /joint_states for this long = feedback lost (PID reset, ERROR)", "periods",
-            1.0, 1e6)
-        self.ground_timeout_periods = self.declare_number(
-            "ground_timeout_periods", _DEFAULTS.ground_timeout_periods,
-            "newest /ground/imu sample older than this at a feedback sample = ground sensor "
-            "silent", "periods", 1.0, 1e6)
-        self.ground_frozen_samples = self.declare_number(
-            "ground_frozen_samples", float(_DEFAULTS.ground_frozen_samples),
-            "this many identical /ground/imu values = frozen sensor (0 = off)", "samples", 0.0,
-            1e9, integer=True)
-        self.ground_fade_s = self.declare_number(
-            "ground_fade_s", _DEFAULTS.ground_fade_s, "ground fault, restart or resumption: "
-            "the command ramps over this time", "s", 0.0, 100.0, lo_open=True)
-        self.max_stamp_skew_s = self.declare_number(
-            "max_stamp_skew_s", 1.0, "realtime: drop samples stamped further than this from "
-            "the wall clock (0 = off)", "s", 0.0, 1e9)
+        self.sensor = self.declare_schema(SensorParams)
+        self.plant_consts = self.declare_schema(PlantParams)
+        own = self.declare_schema(ControllerNodeParams)
+        self.enabled = own.enabled
+        self.mode = check_mode(self.get_name(), own.mode)
+        self.log_file = own.log_file
+        self.keep_log = bool(self.log_file) or own.keep_log
+        self.feedback_timeout_periods = own.feedback_timeout_periods
+        self.ground_timeout_periods = own.ground_timeout_periods
+        self.ground_frozen_samples = own.ground_frozen_samples
+        self.ground_fade_s = own.ground_fade_s
+        self.max_stamp_skew_s = own.max_stamp_skew_s
         self.rate_hz = self.ctrl.control_rate_hz
         self.core = SupervisedController(
             self.plant_consts, self.ctrl if self.enabled else None, self.sensor,

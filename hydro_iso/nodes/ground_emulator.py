@@ -41,11 +41,11 @@ from hydro_iso import contract
 from hydro_iso.config import load_case
 from hydro_iso.core.control import Accelerometer
 from hydro_iso.core.ground import GroundMotion
-from hydro_iso.core.params import SensorParams
+from hydro_iso.core.params import GroundNodeParams, SensorParams
 from hydro_iso.core.plant import GroundSample
 from hydro_iso.core.recorded import RecordedGround
 from hydro_iso.nodes import convert, qos, wire
-from hydro_iso.nodes.modes import check_choice, check_mode, sample_index, sample_stamp_ns
+from hydro_iso.nodes.modes import check_mode, sample_index, sample_stamp_ns
 from hydro_iso.nodes.params import NodeParameterError, SchemaNode
 from hydro_iso.nodes.spin import run_node
 from hydro_iso.nodes.timing import (
@@ -63,28 +63,19 @@ _RT_BLOCK = 50  # realtime: ~0.12 ms per block for case 2 (1.2 ms per 1000)
 class GroundEmulator(SchemaNode):
     """Emulated ground motion and ground accelerometer (see the module docstring)."""
 
+    schema_role = "ground_emulator"
+
     def __init__(self, node_name: str = "ground_emulator", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self.sensor = self.declare_schema(SensorParams, read_only=True)
-        case_name = self.declare_value("case", "case2",
-                                       "ground-motion preset (config/cases) or YAML file")
-        duration = float(self.declare_value(
-            "duration_s", 0.0, "length the random components are scaled over [s] "
-            "(0: the case's own duration_s)"))
-        self.mode = check_mode(self.get_name(), self.declare_value(
-            "mode", "realtime", "realtime (own deadline thread) | lockstep (follows /clock)"))
-        self.motion_start = check_choice(self.get_name(), "motion_start", self.declare_value(
-            "motion_start", "first_joint_state",
-            "realtime: t = 0 of the motion at the first /joint_states sample "
-            "(first_joint_state) or at start-up (immediate)"), ("first_joint_state", "immediate"))
-        spin_us = float(self.declare_value("spin_wait_us", 0.0,
-                                           "busy-wait before each deadline [us]"))
-        self.lead_ns = round(1e3 * float(self.declare_value(
-            "sample_lead_us", 500.0, "realtime, phase-locked: publish each sample this long "
-            "before its stamp [us]")))
-        ground_bag = str(self.declare_value(
-            "ground_bag", "", "replay the ground motion and accelerometer samples recorded "
-            "in this bag instead of the case ('' = emulate the case)"))
+        self.sensor = self.declare_schema(SensorParams)
+        own = self.declare_schema(GroundNodeParams)
+        case_name = own.case
+        duration = own.duration_s
+        self.mode = check_mode(self.get_name(), own.mode)
+        self.motion_start = own.motion_start
+        spin_us = own.spin_wait_us
+        self.lead_ns = round(1e3 * own.sample_lead_us)
+        ground_bag = own.ground_bag
         self.recorded: RecordedGround | None = None
         if ground_bag:
             self.recorded = self._load_recorded(ground_bag, duration)

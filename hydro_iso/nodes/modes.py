@@ -18,14 +18,6 @@ def check_mode(node_name: str, value: str) -> Mode:
     raise NodeParameterError(f"{node_name}: mode = {value!r}; allowed: realtime, lockstep")
 
 
-def check_choice(node_name: str, name: str, value: str, allowed: tuple[str, ...]) -> str:
-    """``value`` if it is one of ``allowed``; raises NodeParameterError otherwise."""
-    if value not in allowed:
-        raise NodeParameterError(
-            f"{node_name}: {name} = {value!r}; allowed: {', '.join(allowed)}")
-    return value
-
-
 def sample_stamp_ns(k: int, rate_hz: float) -> int:
     """Stamp [ns] of sample ``k`` on the lockstep grid ``t_k = k / rate_hz``."""
     return round(k * 1e9 / rate_hz)

@@ -1,40 +1,54 @@
 # mypy: disable-error-code="no-untyped-call"
 """ROS parameters declared from the core schema (:mod:`hydro_iso.core.params`).
 
-:class:`SchemaNode` declares every field of a parameter dataclass as a double parameter with a
-descriptor built from its :class:`~hydro_iso.core.params.Spec` (description with the unit,
-``FloatingPointRange``, ``read_only``), validates values with the dataclass constructor and
-keeps a typed snapshot (``self.schema(ControllerParams)``) instead of reading parameters one
-by one.  An invalid value, at start-up or by a ``SetParameters`` call, is rejected with the
-:class:`~hydro_iso.core.params.ParameterError` text (parameter, value, allowed range);
-read-only parameters are rejected by rclpy with "Trying to set a read-only parameter".
+:class:`SchemaNode` declares the fields of a parameter dataclass, as its node's entry of
+:data:`~hydro_iso.core.params.NODE_SCHEMA` lists them (one call per group), each with the type of
+its :class:`~hydro_iso.core.params.Spec` (DOUBLE, INTEGER, BOOL, STRING) and a descriptor built
+from it (description with the unit, ``FloatingPointRange`` / ``IntegerRange``, the choices of a
+string in ``additional_constraints``, ``read_only``); it validates values with the dataclass
+constructor and keeps a typed snapshot (``self.schema(ControllerParams)``) instead of reading
+parameters one by one.  An invalid value, at start-up or by a ``SetParameters`` call, is
+rejected with the :class:`~hydro_iso.core.params.ParameterError` text (parameter, value,
+allowed range); read-only parameters are rejected by rclpy with "Trying to set a read-only
+parameter".
 
 Integers are accepted for double parameters (``ros2 param set /controller kp 1`` and ``kp: 1``
-in a YAML file send an INTEGER): they are converted to DOUBLE before rclpy's type check.  A
-value of the wrong type (a string or bool for a number) is refused with the parameter, the
-value and the expected type.  :meth:`SchemaNode.declare_number` declares a non-schema numeric
-parameter with a range checked the same way.
+in a YAML file send an INTEGER): they are converted to DOUBLE before rclpy's type check.  At
+start-up a whole double (``substeps: 2.0``) is accepted for an INTEGER parameter and a
+fractional one is refused as not a whole number; a live DOUBLE for an INTEGER parameter is
+refused by rclpy's type check.  A value of another type (a string or bool for a number) is
+refused with the parameter, the value and the expected type.
 """
 
 from __future__ import annotations
 
 import math
-import sys
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass, fields, replace
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from hydro_iso.core.params import ParameterError, Spec, from_mapping, specs
+from hydro_iso.core.params import NODE_SCHEMA, Group, ParameterError, Spec, from_mapping
 
 T = TypeVar("T")
 
-_BIG = sys.float_info.max
+_BIG = 1.7976931348623157e308  # sys.float_info.max
+_INT64 = (-(2**63), 2**63 - 1)
+
+PARAMETER_TYPE: Mapping[type, Parameter.Type] = {
+    float: Parameter.Type.DOUBLE, int: Parameter.Type.INTEGER, bool: Parameter.Type.BOOL,
+    str: Parameter.Type.STRING}
+"""The ROS parameter type of each schema kind."""
 
 
 class NodeParameterError(ValueError):
@@ -44,24 +58,30 @@ class NodeParameterError(ValueError):
 def descriptor(spec: Spec, read_only: bool = False, with_range: bool = True
                ) -> ParameterDescriptor:
     """A ParameterDescriptor from a schema :class:`Spec` (the unit goes in the description)."""
-    d = ParameterDescriptor(description=f"{spec.description} [{spec.unit}]",
+    unit = f" [{spec.unit}]" if spec.unit else ""
+    d = ParameterDescriptor(description=f"{spec.description}{unit}",
                             read_only=read_only or spec.read_only,
-                            type=Parameter.Type.DOUBLE.value)
-    if with_range:
+                            type=PARAMETER_TYPE[spec.kind].value)
+    if with_range and spec.kind is float:
         lo = spec.lo if math.isfinite(spec.lo) else -_BIG
         hi = spec.hi if math.isfinite(spec.hi) else _BIG
         d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    if with_range and spec.kind is int:
+        lo_i = int(spec.lo) if math.isfinite(spec.lo) else _INT64[0]
+        hi_i = int(spec.hi) if math.isfinite(spec.hi) else _INT64[1]
+        d.integer_range = [IntegerRange(from_value=lo_i, to_value=hi_i, step=1)]
     if spec.lo_open:
         d.additional_constraints = f"must be > {spec.lo:g} {spec.unit}"
+    if spec.choices:
+        d.additional_constraints = f"one of: {', '.join(spec.choices)}"
     return d
 
 
 @dataclass
 class _Schema:
     cls: type
-    names: frozenset[str]
+    specs: dict[str, Spec]
     value: Any
-    read_only: bool
 
 
 def as_double(param: Parameter) -> Parameter:
@@ -72,7 +92,12 @@ def as_double(param: Parameter) -> Parameter:
 
 
 class SchemaMixin:
-    """Parameters from the core schema, for a Node or a LifecycleNode (see the module)."""
+    """Parameters from the core schema, for a Node or a LifecycleNode (see the module).
+
+    ``schema_role`` (a key of :data:`~hydro_iso.core.params.NODE_SCHEMA`) names the node's
+    entry; it is the role, not the node's name, which a remap may change."""
+
+    schema_role: str = ""
 
     # provided by rclpy's Node
     _parameter_overrides: dict[str, Parameter]
@@ -91,83 +116,68 @@ class SchemaMixin:
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
 
-    def _declare(self, name: str, default: Any, d: ParameterDescriptor) -> Parameter:
-        """declare_parameter with integer overrides of a float parameter converted, and a
-        wrong-typed override refused as a :class:`NodeParameterError`."""
+    def _declare(self, name: str, default: Any, spec: Spec) -> Parameter:
+        """declare_parameter with the override converted to the parameter's type where that
+        loses nothing (:meth:`Spec.coerce`), a fractional one for an integer and a
+        wrong-typed one refused as a :class:`NodeParameterError`."""
         override = self._parameter_overrides.get(name)
-        if override is not None and isinstance(default, float):
-            self._parameter_overrides[name] = as_double(override)
+        if override is not None:
+            value = spec.coerce(override.value)
+            if spec.kind is int and isinstance(value, float):
+                try:
+                    spec.check(name, value)  # not whole, or not finite
+                except ParameterError as err:
+                    raise NodeParameterError(f"{self.get_name()}: {err}") from err
+            if type(value) is not type(override.value):
+                self._parameter_overrides[name] = Parameter(name, value=value)
+        # writable and without a range until the values are validated, so an invalid
+        # start-up value gets the schema's message (set_descriptor then adds both)
+        d = descriptor(replace(spec, read_only=False), with_range=False)
         try:
             param: Parameter = self.declare_parameter(name, default, d)
         except InvalidParameterTypeException as err:
-            value = override.value if override is not None else "?"
+            shown = override.value if override is not None else "?"
             raise NodeParameterError(
-                f"{self.get_name()}: {name} = {value!r} has the wrong type; expected "
-                f"{type(default).__name__}") from err
+                f"{self.get_name()}: {name} = {shown!r} has the wrong type; expected "
+                f"{spec.kind.__name__}") from err
         return param
+
+    def _group(self, cls: type) -> Group:
+        for group in NODE_SCHEMA.get(self.schema_role, ()):
+            if group.cls is cls:
+                return group
+        raise KeyError(f"{cls.__name__} is not in NODE_SCHEMA[{self.schema_role!r}]")
 
     # -- declaration ------------------------------------------------------------------------
 
-    def declare_schema(self, cls: type[T], *, read_only: bool = False,
-                       names: Iterable[str] | None = None,
-                       on_change: Callable[[T], None] | None = None) -> T:
-        """Declare the fields of ``cls`` (or only ``names``) and return the validated snapshot.
+    def declare_schema(self, cls: type[T], *, on_change: Callable[[T], None] | None = None,
+                       defaults: Mapping[str, Any] | None = None) -> T:
+        """Declare the group ``cls`` of the node's :data:`NODE_SCHEMA` entry and return the
+        validated snapshot.
 
-        ``read_only=True`` makes every declared field read-only.  ``on_change`` is called with
-        the new snapshot after a successful live change.
+        ``defaults`` replaces schema defaults (``rt_priority``: by role).  ``on_change`` is
+        called with the new snapshot after a successful live change of a writable field.
 
         Raises:
             NodeParameterError: a start-up value (params file or ``-p``) is invalid.
         """
-        wanted = set(names) if names is not None else None
-        values: dict[str, float] = {}
+        values: dict[str, Any] = {}
         declared: dict[str, Spec] = {}
-        for name, (spec, default) in specs(cls).items():
-            if wanted is not None and name not in wanted:
-                continue
-            # writable and without a range until the values are validated, so an invalid
-            # start-up value gets the schema's message (set_descriptor then adds both)
-            param = self._declare(
-                name, default, descriptor(replace(spec, read_only=False), with_range=False))
-            values[name] = float(param.value)
+        for name, (spec, default) in self._group(cls).specs().items():
+            if defaults is not None and name in defaults:
+                default = defaults[name]
+            values[name] = self._declare(name, default, spec).value
             declared[name] = spec
         try:
             snapshot = from_mapping(cls, values, where=self.get_name())
         except ParameterError as err:
             raise NodeParameterError(f"{self.get_name()}: {err}") from err
         for name, spec in declared.items():
-            self.set_descriptor(name, descriptor(spec, read_only))
-        self._schemas[cls] = _Schema(cls, frozenset(declared), snapshot, read_only)
+            self.set_descriptor(name, descriptor(spec))
+        self._schemas[cls] = _Schema(cls, declared, snapshot)
         if on_change is not None:
             self._schema_hooks[cls] = on_change
         return snapshot
-
-    def declare_value(self, name: str, default: Any, description: str,
-                      read_only: bool = True) -> Any:
-        """Declare a non-schema parameter (string, bool, int) and return its value."""
-        d = ParameterDescriptor(description=description, read_only=read_only)
-        return self._declare(name, default, d).value
-
-    def declare_number(self, name: str, default: float, description: str, unit: str,
-                       lo: float, hi: float, *, lo_open: bool = False,
-                       integer: bool = False) -> float:
-        """Declare a read-only numeric parameter outside the schema, checked against
-        ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``); ``integer`` also requires a whole number.
-
-        Raises:
-            NodeParameterError: naming the parameter, the value and the allowed range.
-        """
-        spec = Spec(unit, description, lo, hi, lo_open, read_only=True)
-        d = ParameterDescriptor(description=f"{description} [{unit}]", read_only=True)
-        value = self._declare(name, float(default), d).value
-        try:
-            spec.check(name, value)
-        except ParameterError as err:
-            raise NodeParameterError(f"{self.get_name()}: {err}") from err
-        if integer and float(value) != int(value):
-            raise NodeParameterError(f"{self.get_name()}: {name} = {value:g} {unit} is not a "
-                                     f"whole number; allowed integers in {spec.range_text()}")
-        return float(value)
 
     def schema(self, cls: type[T]) -> T:
         """The current validated snapshot of ``cls``."""
@@ -180,9 +190,8 @@ class SchemaMixin:
         """Snapshots with ``params`` applied; raises ParameterError on an invalid value."""
         out: dict[type, Any] = {}
         for cls, sch in self._schemas.items():
-            changes = {p.name: float(p.value) for p in params
-                       if p.name in sch.names and p.type_ in (Parameter.Type.DOUBLE,
-                                                              Parameter.Type.INTEGER)}
+            changes = {p.name: sch.specs[p.name].coerce(p.value) for p in params
+                       if p.name in sch.specs}
             if changes:
                 out[cls] = replace(sch.value, **changes)
         return out
@@ -237,6 +246,13 @@ class SchemaMixin:
             if hook is not None:
                 hook(new)
 
+    def declared_schema(self) -> dict[str, Spec]:
+        """Name -> spec of every parameter declared from the schema so far."""
+        out: dict[str, Spec] = {}
+        for sch in self._schemas.values():
+            out.update(sch.specs)
+        return out
+
 
 class SchemaNode(SchemaMixin, Node):
     """A Node whose numeric parameters come from parameter dataclasses of the core schema."""
@@ -252,8 +268,3 @@ class SchemaLifecycleNode(SchemaMixin, LifecycleNode):
     def __init__(self, node_name: str, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self._init_schema()
-
-
-def field_names(cls: type) -> frozenset[str]:
-    """Names of the fields of a parameter dataclass."""
-    return frozenset(f.name for f in fields(cls))

@@ -5,13 +5,13 @@ Per sample k it reports the core plant's output at t_k on ``/joint_states`` (str
 velocity, piston force), ``/actuator/pressure_a|b`` and ``/sim/machine``, and advances the
 core plant from t_k to t_k+1 with the valve current latched at t_k (the newest command: the one
 computed from sample k-1, i.e. one sample of computation delay) and the ground sampled at t_k
-and t_k+1 (first-order hold), taken from ``/sim/ground``.
+and t_k+1 (displacement and velocity: the cubic Hermite interpolant), taken from ``/sim/ground``.
 
 * realtime: a deadline thread (:class:`~hydro_iso.nodes.timing.DeadlineLoop`) runs the
   samples at ``rate_hz`` on absolute deadlines of the steady clock.  Commands are latched by a
   :class:`~hydro_iso.nodes.watchdog.CommandHold`: the newest command is held (as a DAC
   does) until it is older than ``watchdog_timeout_s``, then the current ramps to zero over
-  ``watchdog_ramp_s`` (defaults from the physics: README, "Faults, bad input and safe state").
+  ``watchdog_ramp_s`` (defaults from the physics: docs/faults.md, "Why 0.1 s and 0.05 s").
   The first command after the start, a trip or a deactivation is approached from the safe
   state (bumpless); labelled commands that answer no sample of this run, duplicates and
   out-of-order ones are dropped, a late command that is the newest is applied.
@@ -67,17 +67,11 @@ from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
 from hydro_iso.core.loop import make_plant
-from hydro_iso.core.params import (
-    DEFAULT_PLANT_MODEL,
-    PLANT_MODELS,
-    LoopParams,
-    PlantParams,
-    check_rate,
-)
+from hydro_iso.core.params import LoopParams, PlantNodeParams, PlantParams, check_rate
 from hydro_iso.core.plant import GROUND_AT_REST, GroundSample, PlantOutput
 from hydro_iso.nodes import convert, qos, wire
 from hydro_iso.nodes.guard import InputGuard
-from hydro_iso.nodes.modes import check_choice, check_mode, sample_stamp_ns
+from hydro_iso.nodes.modes import check_mode, sample_stamp_ns
 from hydro_iso.nodes.params import NodeParameterError, SchemaLifecycleNode
 from hydro_iso.nodes.runlog import PLANT_COLUMNS, SampleLog
 from hydro_iso.nodes.spin import run_node
@@ -91,8 +85,6 @@ from hydro_iso.nodes.timing import (
 from hydro_iso.nodes.watchdog import (
     DIAG_MIN_SPACING_S,
     DIAG_PERIOD_S,
-    WATCHDOG_RAMP_S,
-    WATCHDOG_TIMEOUT_S,
     CommandHold,
     Rejections,
 )
@@ -112,56 +104,28 @@ RECORDER_STALL_S = 5.0  # no progress this long while paced: warn and stop pacin
 class PlantNode(InputGuard, SchemaLifecycleNode):
     """The emulated actuator (see the module docstring)."""
 
+    schema_role = "plant"
+
     def __init__(self, node_name: str = "plant", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self.params = self.declare_schema(PlantParams, read_only=True)
-        self.loop_params = self.declare_schema(LoopParams, read_only=True)
+        self.params = self.declare_schema(PlantParams)
+        self.loop_params = self.declare_schema(LoopParams)
+        own = self.declare_schema(PlantNodeParams)
         name = self.get_name()
-        self.kind = check_choice(name, "plant", self.declare_value(
-            "plant", DEFAULT_PLANT_MODEL, "plant model: nonlinear (default: the supply "
-            "pressure limits the chambers) | linear"), PLANT_MODELS)
-        self.mode = check_mode(name, self.declare_value(
-            "mode", "realtime", "realtime (deadline thread) | lockstep (publishes /clock)"))
-        self.ground_input = check_choice(name, "ground_input", self.declare_value(
-            "ground_input", "sim", "sim: ground from /sim/ground | none: ground at rest"),
-            ("sim", "none"))
-        self.stop_at_duration = bool(self.declare_value(
-            "stop_at_duration", False, "end the node after duration_s"))
-        self.log_file = str(self.declare_value(
-            "log_file", "", "write the per-sample log (.npz) here at exit ('' = none)"))
-        self.keep_log = bool(self.log_file) or bool(self.declare_value(
-            "keep_log", False, "keep the per-sample log in memory (implied by log_file; off "
-            "for long runs: memory grows ~0.6 kB per sample)"))
-        self.timeout_s = self.declare_number(
-            "watchdog_timeout_s", WATCHDOG_TIMEOUT_S, "watchdog: a held valve command older "
-            "than this is taken for a dead controller and the current ramps to 0 A (a held "
-            "current only offsets the stroke by <= 13 um, so this need only exceed the "
-            "scheduler's worst gaps)", "s", 0.0, 3600.0, lo_open=True)
-        self.ramp_s = self.declare_number(
-            "watchdog_ramp_s", WATCHDOG_RAMP_S, "watchdog: time to ramp full-scale current to "
-            "0 A (>> the 7 ms period of the machine mode: no transient)", "s",
-            0.0, 100.0, lo_open=True)
-        self.start_timeout_s = self.declare_number(
-            "start_timeout_s", 3.0, "realtime: start without a /valve/commands publisher "
-            "after this long", "s", 0.0, 1e6)
-        min_subscribers = round(self.declare_number(
-            "min_subscribers", -1, "matched /joint_states subscriptions to wait for before the "
-            "first sample; -1: the loop's own readers (the controller, and in realtime with "
-            "ground_input sim the ground emulator); add one for a recorder that must have "
-            "the first sample", "1", -1.0, 1000.0, integer=True))
-        self.start_delay_s = self.declare_number(
-            "start_delay_s", 0.3, "wait this long once the peers are there (their other "
-            "endpoints match meanwhile)", "s", 0.0, 1e6)
-        self.spin_ns = round(1e3 * self.declare_number(
-            "spin_wait_us", 50.0, "busy-wait before each deadline", "us", 0.0, 1e5))
-        self.max_stamp_skew_s = self.declare_number(
-            "max_stamp_skew_s", 1.0, "realtime: drop ground samples stamped further than this "
-            "from the wall clock (0 = off)", "s", 0.0, 1e9)
-        autostart = self.declare_value(
-            "autostart", True, "configure and activate at start-up (false: wait for "
-            "lifecycle transitions)")
-        if not isinstance(autostart, bool):
-            raise NodeParameterError(f"{name}: autostart = {autostart!r}; allowed: true, false")
+        self.kind = own.plant
+        self.mode = check_mode(name, own.mode)
+        self.ground_input = own.ground_input
+        self.stop_at_duration = own.stop_at_duration
+        self.log_file = own.log_file
+        self.keep_log = bool(self.log_file) or own.keep_log
+        self.timeout_s = own.watchdog_timeout_s
+        self.ramp_s = own.watchdog_ramp_s
+        self.start_timeout_s = own.start_timeout_s
+        min_subscribers = own.min_subscribers
+        self.start_delay_s = own.start_delay_s
+        self.spin_ns = round(1e3 * own.spin_wait_us)
+        self.max_stamp_skew_s = own.max_stamp_skew_s
+        autostart = own.autostart
         try:
             check_rate(self.loop_params.rate_hz, self.params)
         except ValueError as err:

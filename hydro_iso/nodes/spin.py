@@ -55,7 +55,8 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok, try_shutdown
 
 from hydro_iso.config import ConfigError, read_yaml, ros_parameters
-from hydro_iso.nodes.params import NodeParameterError
+from hydro_iso.core.params import ProcessParams
+from hydro_iso.nodes.params import NodeParameterError, SchemaMixin
 from hydro_iso.nodes.timing import PeriodStats, freeze_heap, steady_clock
 
 SPIN_TIMEOUT_S = 0.1
@@ -327,12 +328,9 @@ def declare_rt_priority(node: Node, setup: ProcessSetup) -> None:
     Raises:
         NodeParameterError: the value is not an integer in 0-99.
     """
-    declare = getattr(node, "declare_number", None)
-    description = ("SCHED_FIFO priority of this process's threads (0: normal scheduling); "
-                   f"default by role: {dict(ROLE_RT_PRIORITY)}, or {RT_PRIORITY_ENV}")
-    if callable(declare):
-        value = round(declare(RT_PRIORITY_PARAM, float(setup.priority), description, "1",
-                              0.0, 99.0, integer=True))
+    if isinstance(node, SchemaMixin):
+        value = node.declare_schema(ProcessParams,
+                                    defaults={RT_PRIORITY_PARAM: setup.priority}).rt_priority
     else:
         value = int(node.declare_parameter(RT_PRIORITY_PARAM, setup.priority).value)
     problem = setup.problem
