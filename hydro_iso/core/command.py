@@ -20,7 +20,7 @@ the runaway the reviewer saw).  Under w(tau) = c/(tau + tau0) the homogeneous eq
 Euler-Cauchy equation with the closed-form solution x = s^alpha (A cos(beta ln s) +
 B sin(beta ln s)), s = tau + tau0, alpha = -(2 zeta c - 1)/2: the error starts at ~v0 / w0 and
 decays as a power of time (see :func:`homogeneous_response`; the numbers for the defaults are in
-the README's simulate section and the tests).
+docs/faults.md, "Offline fault injection", and the tests).
 
 Ground samples (stamp [ns], acceleration [m/s^2]) are buffered until a feedback sample needs
 the command at its stamp, then integrated in stamp order.  A repeated stamp is a duplicate, one

@@ -1,6 +1,6 @@
 """Sensors and control at the sample rate: accelerometer, command generator, discrete PID.
 
-Signal chain (units are the README's):
+Signal chain (units as in docs/physics.md):
   ground acceleration [m/s^2] -> accelerometer -> command generator (double integration with a
   drift-suppressing high-pass) -> estimated ground displacement [m] -> command
   u_c = -K_tp * x_g_hat [V] (the stroke that cancels the ground motion, in transducer volts);

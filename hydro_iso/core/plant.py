@@ -15,7 +15,9 @@ edges with the orifice equation (regularised square root), one pressure state pe
 volume that changes with stroke, pressures kept within [cavitation, supply], and end stops.
 
 Both plants hold the current constant over a sample (the DAC's zero-order hold) and take the
-ground as piecewise linear between samples (first-order hold).
+ground between samples as the cubic Hermite interpolant of its sampled displacement and velocity
+(exact for cubic motion; a first-order hold would cost ~1 % of the isolated response at 55 Hz
+and 1 kHz).
 """
 
 from __future__ import annotations

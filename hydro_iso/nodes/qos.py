@@ -1,5 +1,5 @@
 # mypy: disable-error-code="no-untyped-call"
-"""QoS of every topic, chosen once (see the README topic table for the reasons).
+"""QoS of every topic, chosen once (the README topic table; the reasons: docs/realtime.md).
 
 * Sample streams (``/joint_states``, ``/ground/imu``, ``/sim/*``, pressures): RELIABLE,
   KEEP_LAST 10, VOLATILE.  On one host a reliable writer costs no extra latency while nothing

@@ -63,7 +63,7 @@ SPIN_TIMEOUT_S = 0.1
 #: Fast DDS transports. Realtime runs use UDPv4: the shared-memory transport blocks a writer for
 #: up to its 1 s port health check when a peer process dies (measured: the plant stopped for
 #: 1.0 s after the controller was killed, so its watchdog could not act), and UDP on loopback is
-#: as fast here (e2e p50/p99 345/596 us vs 391/818 us). Lockstep keeps shared memory: over UDP
+#: as fast here (docs/performance.md, "End-to-end latency"). Lockstep keeps shared memory: over UDP
 #: its many small reliable round trips fall from ~2500 to ~180 steps/s.
 TRANSPORTS_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
 REALTIME_TRANSPORTS = "UDPv4"

@@ -27,7 +27,7 @@ DIAG_PERIOD_S = 1.0
 DIAG_MIN_SPACING_S = 0.5
 
 #: Watchdog defaults (the plant's ``watchdog_timeout_s`` and ``watchdog_ramp_s``), from the
-#: physics (README, "Faults, bad input and safe state"; :mod:`hydro_iso.testing.hold_bound`):
+#: physics (docs/faults.md, "Why 0.1 s and 0.05 s"; :mod:`hydro_iso.testing.hold_bound`):
 #: a held full-scale current moves the stroke by at most 9 um (nonlinear plant; 12.7 um
 #: linear) quasi-statically and 24 um (37 um) at the peak of a full reversal, against end
 #: stops at +-100 um, and gets there within 3 ms, so no timeout could prevent it and none
@@ -48,7 +48,7 @@ class CommandHold:
         period_ns: sample period [ns].
         timeout_periods: commands older than this many periods trip the watchdog (the plant
             node sets it from ``watchdog_timeout_s``: 0.1 s, i.e. 100 periods at 1 kHz; see
-            the README, "Faults, bad input and safe state", for why).
+            docs/faults.md, "Why 0.1 s and 0.05 s", for why).
         ramp_s: time to ramp a full-scale current to zero [s].
         full_scale_a: valve full-scale current [A]; commands are clamped to +-full scale.
     """

@@ -3,7 +3,8 @@
 The plant holds the newest command (as a DAC and a valve driver do) until the watchdog
 timeout.  Whether that is safe depends on where a held current can drive the stroke: this
 module answers it from the plant models of :mod:`hydro_iso.core.plant` (linear and nonlinear),
-with no ROS, so the README's figures and ``test/faults/test_hold_bound.py`` come from one place.
+with no ROS, so the figures of docs/faults.md and ``test/faults/test_hold_bound.py`` come from
+one place.
 
 * :func:`static_stroke_m`: the stroke a current settles at (closed form for the linear plant:
   K_Q A_p i / (K_ce K_L); the nonlinear one is bounded by A_p P_S / K_L, the most the supply

@@ -46,7 +46,7 @@ def test_envelope_against_the_hand_computed_needs(tmp_path: Path,
     env = envelope(P, ControllerParams(), SensorParams(), 1000.0,
                    np.array([1.0, 5.0, 20.0, 142.0]), np.array([1e-6, 10e-6, 20e-6]))
     # far below the mode the stroke must cancel the ground: i = x / (K_Q A_p / (K_ce K_L)) and
-    # P_L = K_L x / A_p (README: 20 um needs 31.4 mA and 428 bar)
+    # P_L = K_L x / A_p (docs/controller.md: 20 um needs 31.4 mA and 428 bar)
     i_static = 20e-6 / P.static_stroke_m_per_a
     p_static = 20e-6 * P.load_stiffness_n_per_m / P.piston_area_m2
     assert env.current_a[2, 0] == pytest.approx(i_static, rel=0.01)
