@@ -28,8 +28,8 @@ class ParameterError(ValueError):
     """A parameter value is invalid; the message names the parameter, value and allowed range."""
 
 
-KINDS: tuple[type, ...] = (float, int, bool, str)
-"""The parameter types: ROS 2 DOUBLE, INTEGER, BOOL, STRING."""
+KINDS: dict[type, str] = {float: "double", int: "integer", bool: "bool", str: "string"}
+"""The parameter types and their ROS 2 names (DOUBLE, INTEGER, BOOL, STRING)."""
 
 
 @dataclass(frozen=True)
@@ -80,8 +80,7 @@ class Spec:
             return "true, false"
         if self.kind is str:
             return ", ".join(self.choices) if self.choices else "any string"
-        left = "(" if self.lo_open else "["
-        return f"{left}{self.lo:g}, {self.hi:g}] {self.unit}"
+        return f"{_interval(self)} {self.unit}"
 
     def coerce(self, value: Any) -> Any:
         """``value`` in the parameter's type where that loses nothing (an int for a float, a
@@ -94,6 +93,16 @@ class Spec:
                 and value == int(value)):
             return int(value)
         return value
+
+
+def _bound(spec: Spec, value: float) -> str:
+    return f"{int(value):d}" if spec.kind is int and math.isfinite(value) else f"{value:g}"
+
+
+def _interval(spec: Spec) -> str:
+    """``[lo, hi]`` or ``(lo, hi]`` of a number (integers written out in full)."""
+    left = "(" if spec.lo_open else "["
+    return f"{left}{_bound(spec, spec.lo)}, {_bound(spec, spec.hi)}]"
 
 
 def p(default: float | str, unit: str, description: str, lo: float = -math.inf,
@@ -499,7 +508,7 @@ def _cell(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, str):
         return f"`{value!r}`" if value == "" else f"`{value}`"
-    return f"{value:g}"
+    return str(value) if isinstance(value, int) else f"{value:g}"
 
 
 def _range_cell(spec: Spec) -> str:
@@ -507,8 +516,7 @@ def _range_cell(spec: Spec) -> str:
         return " \\| ".join(f"`{c}`" for c in spec.choices) if spec.choices else "any"
     if spec.kind is bool:
         return "true \\| false"
-    left = "(" if spec.lo_open else "["
-    return f"{left}{spec.lo:g}, {spec.hi:g}]"
+    return _interval(spec)
 
 
 def parameters_markdown(regenerate: str) -> str:
@@ -543,6 +551,6 @@ def parameters_markdown(regenerate: str) -> str:
             for name, (spec, default) in group.specs().items():
                 access = "read-only" if spec.read_only else "writable"
                 desc = spec.description.replace("|", "\\|")
-                lines.append(f"| `{name}` | {spec.kind.__name__} | {_cell(default)} | "
+                lines.append(f"| `{name}` | {KINDS[spec.kind]} | {_cell(default)} | "
                              f"{spec.unit or '-'} | {_range_cell(spec)} | {access} | {desc} |")
     return "\n".join(lines) + "\n"
