@@ -12,10 +12,16 @@ loop as ``hydro-iso run`` (which sets none of it):
   role's priority (every thread of the process is then moved); ``HYDRO_ISO_RT_PRIORITY=N`` in
   the environment sets the default of every node at once.  Without the permission (no root,
   no ``CAP_SYS_NICE``, ``ulimit -r`` 0) the node logs one warning and runs normally.
-* **Transport**: unless ``FASTDDS_BUILTIN_TRANSPORTS`` is set, a realtime node uses Fast DDS's
-  UDPv4 transport only (see :data:`REALTIME_TRANSPORTS`); a lockstep node (``mode: lockstep``
-  by ``-p`` or a ``--params-file``, read from the command line before ``rclpy.init``, when the
-  transport is chosen) keeps the default shared memory.
+* **Transport**: a realtime node uses Fast DDS's UDPv4 transport only, never shared memory
+  (see :data:`REALTIME_TRANSPORTS`): unless ``FASTDDS_BUILTIN_TRANSPORTS`` or
+  ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, it sets ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, and
+  under ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (where rmw_fastrtps installs its own
+  shared-memory + UDP transports and ignores that variable) it keeps discovery on this host with
+  a Fast DDS profile of its own instead (:func:`localhost_udp_profile`: UDPv4 on 127.0.0.1 only,
+  127.0.0.1 as the initial peer, no multicast) and sets the range to ``SYSTEM_DEFAULT`` so the
+  profile applies.  A lockstep node (``mode: lockstep`` by ``-p`` or a ``--params-file``, read
+  from the command line before ``rclpy.init``, when the transport is chosen) keeps the default
+  shared memory.
 
 Every executor call has a timeout (an EventsExecutor call without one busy-loops and ignores
 signals).  SIGINT and SIGTERM are handled here, not by rclpy: the handler only sets a flag, the
@@ -35,12 +41,14 @@ executor; ``default`` leaves Python's collector alone (for comparisons).
 from __future__ import annotations
 
 import gc
+import hashlib
 import inspect
 import os
 import signal
 import sys
+import tempfile
 import threading
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, MutableMapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
@@ -59,13 +67,21 @@ from hydro_iso.nodes.params import NodeParameterError
 from hydro_iso.nodes.timing import PeriodStats, freeze_heap, steady_clock
 
 SPIN_TIMEOUT_S = 0.1
-#: Fast DDS transports. Realtime runs use UDPv4: the shared-memory transport blocks a writer for
-#: up to its 1 s port health check when a peer process dies (measured: the plant stopped for
-#: 1.0 s after the controller was killed, so its watchdog could not act), and UDP on loopback is
-#: as fast here (e2e p50/p99 345/596 us vs 391/818 us). Lockstep keeps shared memory: over UDP
-#: its many small reliable round trips fall from ~2500 to ~180 steps/s.
+#: Fast DDS transports. Realtime runs use UDPv4 only.  With shared memory (what rmw_fastrtps
+#: sets up under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) the plant's loop thread stopped for
+#: 334 ms, each time the same, when a new participant (``ros2 param``, ``ros2 topic echo``)
+#: joined, in 3 of 5 poked runs (142 ms once); none over UDPv4 in 6 (plant period max 6-8 ms;
+#: issue 9).  It also held the plant's writer for its 1 s port health
+#: check when the controller process was killed.  UDP on loopback costs no more CPU here.
+#: Lockstep keeps shared memory: over UDP its many small reliable round trips fall from ~2500
+#: to ~180 steps/s.
 TRANSPORTS_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
+PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+RANGE_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+STATIC_PEERS_ENV = "ROS_STATIC_PEERS"
 REALTIME_TRANSPORTS = "UDPv4"
+#: rmw_fastrtps's LOCALHOST set-up tries this many participant ports on 127.0.0.1
+LOCALHOST_PEERS_RANGE = 32
 RT_PRIORITY_ENV = "HYDRO_ISO_RT_PRIORITY"
 #: SCHED_FIFO priority of each loop node's process by role.  The plant is the loop's clock (as
 #: hardware would be) and above the others; the controller is on the critical path (it must
@@ -233,6 +249,62 @@ class ProcessSetup:
         return f"process: {sched} ({self.role}), transports {transports}"
 
 
+def localhost_udp_profile() -> str:
+    """A Fast DDS XML profile (the default participant profile) equal to rmw_fastrtps's
+    ``LOCALHOST`` discovery but with UDPv4 on 127.0.0.1 as the only transport: no multicast,
+    127.0.0.1 as the initial peer over as many participant ports as rmw_fastrtps tries, so it
+    finds and is found by every participant of this host that uses ``LOCALHOST``."""
+    lo = "<locator><udpv4><address>127.0.0.1</address></udpv4></locator>"
+    return f"""<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>hydro_iso_udp_localhost</transport_id>
+      <type>UDPv4</type>
+      <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+      <maxInitialPeersRange>{LOCALHOST_PEERS_RANGE}</maxInitialPeersRange>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="hydro_iso_udp_localhost" is_default_profile="true">
+    <rtps>
+      <userTransports><transport_id>hydro_iso_udp_localhost</transport_id></userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <metatrafficUnicastLocatorList>{lo}</metatrafficUnicastLocatorList>
+        <initialPeersList>{lo}</initialPeersList>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+
+def write_localhost_udp_profile(folder: Path | None = None) -> Path:
+    """:func:`localhost_udp_profile` in a file named after its content (written atomically)."""
+    text = localhost_udp_profile()
+    digest = hashlib.sha1(text.encode()).hexdigest()[:12]
+    folder = Path(tempfile.gettempdir()) if folder is None else folder
+    path = folder / f"hydro_iso_fastdds_udp_localhost_{digest}.xml"
+    if not path.is_file() or path.read_text(encoding="utf-8") != text:
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    return path
+
+
+def choose_transports(mode: Any, env: MutableMapping[str, str]) -> str | None:
+    """Set ``env`` up so that a realtime node uses UDPv4 only (see the module docstring);
+    returns what was chosen (None: left to the environment or to Fast DDS)."""
+    if mode == "lockstep" or env.get(TRANSPORTS_ENV) or env.get(PROFILES_ENV):
+        return None
+    if env.get(RANGE_ENV, "").strip() == "LOCALHOST" and not env.get(STATIC_PEERS_ENV):
+        env[PROFILES_ENV] = str(write_localhost_udp_profile())
+        env[RANGE_ENV] = "SYSTEM_DEFAULT"
+        return f"{REALTIME_TRANSPORTS} on 127.0.0.1 (LOCALHOST)"
+    env[TRANSPORTS_ENV] = REALTIME_TRANSPORTS
+    return REALTIME_TRANSPORTS
+
+
 def prepare_process(role: str, argv: Sequence[str]) -> ProcessSetup:
     """Before ``rclpy.init``: this process's SCHED_FIFO priority by role and its Fast DDS
     transports (see the module docstring).
@@ -242,10 +314,7 @@ def prepare_process(role: str, argv: Sequence[str]) -> ProcessSetup:
     """
     priority = default_rt_priority(role)
     problem = set_realtime_priority(priority) if priority > 0 else None
-    transports = None
-    if (not os.environ.get(TRANSPORTS_ENV)
-            and requested_parameter(argv, role, "mode") != "lockstep"):
-        os.environ[TRANSPORTS_ENV] = transports = REALTIME_TRANSPORTS
+    transports = choose_transports(requested_parameter(argv, role, "mode"), os.environ)
     return ProcessSetup(role, priority, problem, transports)
 
 

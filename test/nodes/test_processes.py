@@ -381,7 +381,9 @@ def test_the_transport_and_priority_are_chosen_before_rclpy_init(tmp_path: Path,
     assert ask(["x", "-p", "mode:=lockstep"], "plant", "mode") is None  # not a ROS argument
 
     monkeypatch.setenv(spin.RT_PRIORITY_ENV, "0")  # (this test process stays unprivileged)
-    monkeypatch.delenv(spin.TRANSPORTS_ENV, raising=False)
+    for name in (spin.TRANSPORTS_ENV, spin.PROFILES_ENV, spin.STATIC_PEERS_ENV):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv(spin.RANGE_ENV, "SUBNET")
     setup = spin.prepare_process("plant", ["x", "--ros-args", "--params-file", str(overlay)])
     assert setup.transports is None and spin.TRANSPORTS_ENV not in os.environ  # lockstep: SHM
     setup = spin.prepare_process("plant", ["x"])
@@ -389,6 +391,24 @@ def test_the_transport_and_priority_are_chosen_before_rclpy_init(tmp_path: Path,
     monkeypatch.setenv(spin.TRANSPORTS_ENV, "SHM")
     assert spin.prepare_process("plant", ["x"]).transports is None
     assert os.environ[spin.TRANSPORTS_ENV] == "SHM"
+    # LOCALHOST: rmw_fastrtps would add shared memory and ignore FASTDDS_BUILTIN_TRANSPORTS, so
+    # the node brings its own localhost-only UDPv4 profile and lets it apply
+    env = {spin.RANGE_ENV: "LOCALHOST"}
+    assert spin.choose_transports("realtime", env) == "UDPv4 on 127.0.0.1 (LOCALHOST)"
+    assert env[spin.RANGE_ENV] == "SYSTEM_DEFAULT" and spin.TRANSPORTS_ENV not in env
+    profile = Path(env[spin.PROFILES_ENV]).read_text()
+    assert profile == spin.localhost_udp_profile()
+    assert "<type>UDPv4</type>" in profile and "SHM" not in profile
+    assert "<useBuiltinTransports>false</useBuiltinTransports>" in profile
+    assert f"<maxInitialPeersRange>{spin.LOCALHOST_PEERS_RANGE}<" in profile
+    import xml.etree.ElementTree as ET
+    ET.fromstring(profile.split("?>", 1)[1])  # well-formed
+    for kept in ({spin.RANGE_ENV: "LOCALHOST", spin.PROFILES_ENV: "/a.xml"},  # the user's own
+                 {spin.RANGE_ENV: "LOCALHOST", spin.TRANSPORTS_ENV: "SHM"},
+                 {spin.RANGE_ENV: "LOCALHOST"}):
+        before = dict(kept)
+        mode = "lockstep" if len(kept) == 1 else "realtime"
+        assert spin.choose_transports(mode, kept) is None and kept == before
 
     assert spin.default_rt_priority("plant", {}) == spin.ROLE_RT_PRIORITY["plant"]
     assert spin.default_rt_priority("recorder", {}) == spin.ROLE_RT_PRIORITY["recorder"] == 20
@@ -414,9 +434,18 @@ def _thread_policies(pid: int) -> set[tuple[int, int]]:
     return out
 
 
+def _thread_names(pid: int) -> list[str]:
+    """The names (``comm``) of the threads of process ``pid``."""
+    out = []
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with contextlib.suppress(OSError):
+            out.append(Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip())
+    return out
+
+
 def test_a_plain_node_process_schedules_itself_by_role(domain_id: int, tmp_path: Path) -> None:
     """``hydro_iso_plant --ros-args --params-file config/hydro_iso.yaml`` (nothing else, no
-    environment of hydro-iso run): every thread SCHED_FIFO at the plant's priority, UDPv4;
+    environment of hydro-iso run): every thread SCHED_FIFO at the plant's priority, UDPv4 only;
     ``-p rt_priority:=0`` moves every thread back to normal scheduling."""
     from hydro_iso.config import config_dir
     from hydro_iso.nodes.spin import ROLE_RT_PRIORITY
@@ -443,5 +472,9 @@ def test_a_plain_node_process_schedules_itself_by_role(domain_id: int, tmp_path:
                 time.sleep(0.05)
             assert line in proc.output(), proc.output()
             assert _thread_policies(proc.popen.pid) == policies
+            # UDPv4 only, also under this suite's LOCALHOST range: no shared-memory threads
+            names = _thread_names(proc.popen.pid)
+            assert any(n.startswith("dds.udp") for n in names), names
+            assert not any(n.startswith("dds.shm") for n in names), names
         finally:
             assert proc.stop() == 0, proc.output()
