@@ -302,3 +302,51 @@ def test_every_parameter_is_described_and_numbers_have_units() -> None:
             assert bool(spec.unit) == (spec.kind in (float, int)), name
             spec.check(name, default)
             assert type(default) is spec.kind, name
+
+
+def test_the_issues_integer_parameters_are_integers() -> None:
+    """The counts the issue found declared as doubles (``1.0`` in ``ros2 param dump``)."""
+    ints = {"seed", "substeps", "gap_fill_samples", "min_subscribers", "ground_frozen_samples",
+            "rt_priority"}
+    for role in ROLES:
+        for name, (spec, _) in node_specs(role).items():
+            assert (spec.kind is int) == (name in ints), (role, name)
+
+
+def test_descriptors_and_sets_over_the_parameter_services(
+        ros_context: Any, executor: Any, spin: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """What ``ros2 param describe`` and ``ros2 param set`` see: the DescribeParameters and
+    SetParameters services of a running node."""
+    from rclpy.node import Node
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from hydro_iso.nodes.controller import Controller
+
+    monkeypatch.setitem(NODE_SCHEMA, "probe", (Group(SensorParams, writable=True),))
+    nodes = [Controller(context=ros_context), _Probe(context=ros_context),
+             Node("param_client", context=ros_context)]
+    for node in nodes:
+        executor.add_node(node)
+    controller = AsyncParameterClient(nodes[2], "controller")
+    probe = AsyncParameterClient(nodes[2], "probe")
+    assert controller.wait_for_services(timeout_sec=5.0)
+    assert probe.wait_for_services(timeout_sec=5.0)
+    names = ["seed", "kp", "mode", "enabled", "ground_frozen_samples"]
+    future = controller.describe_parameters(names)
+    assert spin(executor, future.done, 5.0)
+    got = {d.name: d for d in future.result().descriptors}
+    specs = node_specs("controller")
+    for name in names:
+        spec = specs[name][0]
+        assert got[name].type == PARAMETER_TYPE[spec.kind].value, name
+        assert got[name].read_only == spec.read_only, name
+        assert got[name].description.startswith(spec.description), name
+    assert got["seed"].integer_range[0].to_value == 2**31
+    assert got["kp"].floating_point_range[0].to_value == 1e9
+    assert "realtime, lockstep" in got["mode"].additional_constraints
+    future = probe.set_parameters([Parameter("seed", value=2.0)])  # ros2 param set /probe seed 2.0
+    assert spin(executor, future.done, 5.0)
+    assert not future.result().results[0].successful
+    future = probe.set_parameters([Parameter("seed", value=2)])
+    assert spin(executor, future.done, 5.0)
+    assert future.result().results[0].successful and nodes[1].schema(SensorParams).seed == 2
