@@ -49,3 +49,27 @@ def test_readme_starts_with_the_two_commands() -> None:
     blocks = re.findall(r"```bash\n(.*?)```", text, flags=re.S)
     assert blocks[:2] == ["bash run.sh demo\n", "bash run.sh test\n"]
     assert text.index("bash run.sh demo") < text.index("\n## ")
+
+
+def test_readme_topic_table_qos_is_the_code_s() -> None:
+    """The QoS column of the README's topic contract states the profiles of nodes/qos.py
+    (a /clock depth of 100 there while the code has 1000 was one of issue 12's drifts)."""
+    from hydro_iso.nodes import qos
+
+    profiles = {"/ground/imu": qos.sample_qos(), "/joint_states": qos.sample_qos(),
+                "/valve/commands": qos.command_qos(), "/actuator/pressure_a": qos.sample_qos(),
+                "/sim/ground": qos.sample_qos(), "/sim/machine": qos.sample_qos(),
+                "/diagnostics": qos.diagnostics_qos(), "/clock": qos.clock_qos()}
+    text = (PACKAGE_ROOT / "README.md").read_text()
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        topic = re.match(r"`(/[\w/]+)`", cells[0]) if line.startswith("| `/") else None
+        if topic:
+            rows[topic.group(1)] = cells[-1]
+    for topic, profile in profiles.items():
+        stated = rows[topic]
+        expected = [profile.reliability.name, f"{profile.history.name} {profile.depth}",
+                    profile.durability.name]
+        assert stated.split(", ") == expected[:len(stated.split(", "))], (topic, stated, expected)
+        assert len(stated.split(", ")) >= 2, (topic, stated)
