@@ -73,3 +73,13 @@ def test_readme_topic_table_qos_is_the_code_s() -> None:
                     profile.durability.name]
         assert stated.split(", ") == expected[:len(stated.split(", "))], (topic, stated, expected)
         assert len(stated.split(", ")) >= 2, (topic, stated)
+
+
+def test_readme_command_table_lists_every_subcommand() -> None:
+    from hydro_iso.cli import COMMANDS
+
+    text = (PACKAGE_ROOT / "README.md").read_text()
+    start = text.index("\n## Commands")
+    section = text[start:text.index("\n## ", start + 1)]
+    listed = re.findall(r"^\| `([a-z]+)", section, flags=re.M)
+    assert sorted(listed) == sorted(COMMANDS), (sorted(listed), sorted(COMMANDS))
