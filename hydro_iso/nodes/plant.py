@@ -268,10 +268,11 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                                 round(self.loop_params.substeps))
         lockstep = self.mode == "lockstep"
         sq = qos.sample_qos(lockstep)
-        self._js_pub = self.create_publisher(JointState, contract.JOINT_STATES.name, sq)
-        self._pa_pub = self.create_publisher(FluidPressure, contract.PRESSURE_A.name, sq)
-        self._pb_pub = self.create_publisher(FluidPressure, contract.PRESSURE_B.name, sq)
-        self._machine_pub = self.create_publisher(JointState, contract.SIM_MACHINE.name, sq)
+        wq = qos.sample_writer_qos(lockstep)
+        self._js_pub = self.create_publisher(JointState, contract.JOINT_STATES.name, wq)
+        self._pa_pub = self.create_publisher(FluidPressure, contract.PRESSURE_A.name, wq)
+        self._pb_pub = self.create_publisher(FluidPressure, contract.PRESSURE_B.name, wq)
+        self._machine_pub = self.create_publisher(JointState, contract.SIM_MACHINE.name, wq)
         self._clock_pub = (self.create_publisher(Clock, "/clock", qos.clock_qos())
                            if lockstep else None)
         # raw subscriptions and pre-serialized publishing (nodes.wire): the same bytes on the
