@@ -56,10 +56,11 @@ def test_readme_topic_table_qos_is_the_code_s() -> None:
     (a /clock depth of 100 there while the code has 1000 was one of issue 12's drifts)."""
     from hydro_iso.nodes import qos
 
-    profiles = {"/ground/imu": qos.sample_qos(), "/joint_states": qos.sample_qos(),
-                "/valve/commands": qos.command_qos(), "/actuator/pressure_a": qos.sample_qos(),
-                "/sim/ground": qos.sample_qos(), "/sim/machine": qos.sample_qos(),
-                "/diagnostics": qos.diagnostics_qos(), "/clock": qos.clock_qos()}
+    sample = (qos.sample_writer_qos(), qos.sample_qos())  # (writer, the loop's readers)
+    profiles = {"/ground/imu": sample, "/joint_states": sample,
+                "/valve/commands": (qos.command_qos(), None), "/actuator/pressure_a": sample,
+                "/sim/ground": sample, "/sim/machine": sample,
+                "/diagnostics": (qos.diagnostics_qos(), None), "/clock": (qos.clock_qos(), None)}
     text = (PACKAGE_ROOT / "README.md").read_text()
     rows = {}
     for line in text.splitlines():
@@ -67,10 +68,12 @@ def test_readme_topic_table_qos_is_the_code_s() -> None:
         topic = re.match(r"`(/[\w/]+)`", cells[0]) if line.startswith("| `/") else None
         if topic:
             rows[topic.group(1)] = cells[-1]
-    for topic, profile in profiles.items():
+    for topic, (profile, reader) in profiles.items():
         stated = rows[topic]
-        expected = [profile.reliability.name, f"{profile.history.name} {profile.depth}",
-                    profile.durability.name]
+        depth = f"{profile.history.name} {profile.depth}"
+        if reader is not None and reader.depth != profile.depth:
+            depth += f" (writer) / {reader.depth} (loop readers)"
+        expected = [profile.reliability.name, depth, profile.durability.name]
         assert stated.split(", ") == expected[:len(stated.split(", "))], (topic, stated, expected)
         assert len(stated.split(", ")) >= 2, (topic, stated)
 
