@@ -51,7 +51,7 @@ import math
 from dataclasses import dataclass, field
 
 from hydro_iso.core.control import PID
-from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
+from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams, with_changes
 
 #: depth of the realtime sample queues (= hydro_iso.nodes.qos.SAMPLE_DEPTH; a test keeps them
 #: equal): after a stall of the controller only this many feedback samples are left
@@ -532,3 +532,43 @@ class SupervisedController:
         out = list(self.events)
         self.events.clear()
         return out
+
+
+class ControllerStep:
+    """The controller of the fault-free loop, one ground and one feedback sample per step
+    (sample k stamped k / rate): a :class:`SupervisedController` fed in lockstep order.
+
+    The accelerometer model runs where the sensor is (the ground emulator); this step takes the
+    measured acceleration.
+    """
+
+    def __init__(self, plant: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams,
+                 dt_s: float) -> None:
+        self.rate_hz = 1.0 / dt_s
+        self.core = SupervisedController(plant, ctrl,
+                                         with_changes(sensor, accel_rate_hz=self.rate_hz))
+        self.k = 0
+
+    @property
+    def pid(self) -> PID | None:
+        return self.core.pid
+
+    @property
+    def command_v(self) -> float:
+        return self.core.command_v
+
+    @property
+    def feedback_v(self) -> float:
+        return self.core.feedback_v
+
+    @property
+    def output_v(self) -> float:
+        return self.core.output_v
+
+    def update(self, measured_accel_m_s2: float, stroke_m: float) -> float:
+        """Returns the valve current [A] to apply from the next sample on."""
+        stamp = sample_stamp_ns(self.k, self.rate_hz)
+        self.k += 1
+        self.core.ground(stamp, measured_accel_m_s2)
+        current = self.core.feedback(stamp, stroke_m, stamp)
+        return 0.0 if current is None else current

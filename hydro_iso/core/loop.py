@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -35,58 +35,9 @@ from hydro_iso.core.params import (
     check_rate,
     with_changes,
 )
-from hydro_iso.core.plant import GroundSample, LinearPlant, NonlinearPlant, Plant
+from hydro_iso.core.plant import GroundSample, PlantKind, make_plant
 
 FloatArray = np.ndarray
-PlantKind = Literal["linear", "nonlinear"]
-
-
-def make_plant(kind: PlantKind, params: PlantParams, dt_s: float, substeps: int = 2) -> Plant:
-    if kind == "linear":
-        return LinearPlant(params, dt_s)
-    if kind == "nonlinear":
-        return NonlinearPlant(params, dt_s, substeps)
-    raise ValueError(f"plant kind {kind!r}: expected 'linear' or 'nonlinear'")
-
-
-class ControllerStep:
-    """The controller of the fault-free loop, one ground and one feedback sample per step
-    (sample k stamped k / rate): a :class:`SupervisedController` fed in lockstep order.
-
-    The accelerometer model runs where the sensor is (the ground emulator); this step takes the
-    measured acceleration.
-    """
-
-    def __init__(self, plant: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams,
-                 dt_s: float) -> None:
-        self.rate_hz = 1.0 / dt_s
-        self.core = SupervisedController(plant, ctrl, with_changes(sensor,
-                                                                   accel_rate_hz=self.rate_hz))
-        self.k = 0
-
-    @property
-    def pid(self) -> PID | None:
-        return self.core.pid
-
-    @property
-    def command_v(self) -> float:
-        return self.core.command_v
-
-    @property
-    def feedback_v(self) -> float:
-        return self.core.feedback_v
-
-    @property
-    def output_v(self) -> float:
-        return self.core.output_v
-
-    def update(self, measured_accel_m_s2: float, stroke_m: float) -> float:
-        """Returns the valve current [A] to apply from the next sample on."""
-        stamp = sample_stamp_ns(self.k, self.rate_hz)
-        self.k += 1
-        self.core.ground(stamp, measured_accel_m_s2)
-        current = self.core.feedback(stamp, stroke_m, stamp)
-        return 0.0 if current is None else current
 
 
 @dataclass(frozen=True)

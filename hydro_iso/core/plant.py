@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple, Protocol
+from typing import Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 import scipy.linalg
@@ -56,8 +56,39 @@ class PlantOutput(NamedTuple):
     at_end_stop: bool
 
 
+class LinearState(NamedTuple):
+    """State of :class:`LinearPlant`; ``x_ground_m``, ``v_ground_m_s``: the ground sample the
+    state was advanced to."""
+
+    flow_m3_s: float  # Q, the valve flow
+    flow_rate_m3_s2: float  # Q'
+    load_pressure_pa: float  # P_L = P_a - P_b
+    x_machine_m: float
+    v_machine_m_s: float
+    x_ground_m: float
+    v_ground_m_s: float
+
+
+class NonlinearState(NamedTuple):
+    """State of :class:`NonlinearPlant` (the spool position in equivalent amperes)."""
+
+    spool_a: float
+    spool_rate_a_s: float
+    pressure_a_pa: float
+    pressure_b_pa: float
+    x_machine_m: float
+    v_machine_m_s: float
+    x_ground_m: float
+    v_ground_m_s: float
+
+
+PlantState = LinearState | NonlinearState
+
+
 class Plant(Protocol):
-    """One sample of the actuator: the contract the nodes and the offline loop rely on."""
+    """One sample of the actuator: the contract the nodes and the offline loop rely on.
+
+    The state is the model's own :data:`PlantState` (pass back what the same plant returned)."""
 
     @property
     def params(self) -> PlantParams: ...
@@ -65,14 +96,14 @@ class Plant(Protocol):
     @property
     def dt_s(self) -> float: ...
 
-    def initial_state(self, ground: GroundSample = GROUND_AT_REST) -> tuple[float, ...]: ...
+    def initial_state(self, ground: GroundSample = GROUND_AT_REST) -> PlantState: ...
 
-    def step(self, state: tuple[float, ...], current_a: float, ground0: GroundSample,
-             ground1: GroundSample) -> tuple[float, ...]:
+    def step(self, state: Any, current_a: float, ground0: GroundSample,
+             ground1: GroundSample) -> PlantState:
         """Advance one sample ``dt_s`` with the current held and the ground linear in time."""
         ...
 
-    def output(self, state: tuple[float, ...]) -> PlantOutput: ...
+    def output(self, state: Any) -> PlantOutput: ...
 
 
 def continuous_matrices(prm: PlantParams) -> tuple[FloatArray, FloatArray]:
@@ -154,8 +185,8 @@ def discretize_hermite(A: FloatArray, b_hold: FloatArray, b_x: FloatArray, b_v: 
 class LinearPlant:
     """The linearised plant of Eqs. 1, 9, 10 with ground input, discretised exactly.
 
-    State: (Q [m^3/s], Q' [m^3/s^2], P_L [Pa], x_m [m], v_m [m/s], x_g [m], v_g [m/s]); the
-    last two are the ground sample the state was advanced to.
+    State: :class:`LinearState` (Q [m^3/s], Q' [m^3/s^2], P_L [Pa], x_m [m], v_m [m/s],
+    x_g [m], v_g [m/s]); the last two are the ground sample the state was advanced to.
     """
 
     params: PlantParams
@@ -176,21 +207,20 @@ class LinearPlant:
         """(Phi, g_hold, H) of :func:`discretize_hermite`: current held, ground Hermite."""
         return self._mats  # type: ignore[attr-defined, no-any-return]
 
-    def initial_state(self, ground: GroundSample = GROUND_AT_REST
-                      ) -> tuple[float, ...]:
+    def initial_state(self, ground: GroundSample = GROUND_AT_REST) -> LinearState:
         """At rest at static equilibrium on a ground that is at ``ground``."""
-        return (0.0, 0.0, 0.0, ground.x_m, 0.0, ground.x_m, ground.v_m_s)
+        return LinearState(0.0, 0.0, 0.0, ground.x_m, 0.0, ground.x_m, ground.v_m_s)
 
-    def step(self, state: tuple[float, ...], current_a: float, ground0: GroundSample,
-             ground1: GroundSample) -> tuple[float, ...]:
+    def step(self, state: LinearState, current_a: float, ground0: GroundSample,
+             ground1: GroundSample) -> LinearState:
         x0, x1, x2, x3, x4 = state[:5]
         g0, g1, g2, g3 = ground0.x_m, ground0.v_m_s, ground1.x_m, ground1.v_m_s
         out = [r[0] * x0 + r[1] * x1 + r[2] * x2 + r[3] * x3 + r[4] * x4 + r[5] * current_a
                + r[6] * g0 + r[7] * g1 + r[8] * g2 + r[9] * g3
                for r in self._rows]  # type: ignore[attr-defined]
-        return (*out, g2, g3)
+        return LinearState._make((*out, g2, g3))
 
-    def output(self, state: tuple[float, ...]) -> PlantOutput:
+    def output(self, state: LinearState) -> PlantOutput:
         _, _, pl, xm, vm, xg, vg = state
         prm = self.params
         ps2 = 0.5 * prm.supply_pressure_pa
@@ -250,7 +280,8 @@ _MECH_SCALE = np.array([1e-5, 1e-2])
 class NonlinearPlant:
     """Spool dynamics, orifice valve, two compressible chambers, piston, mass, end stops.
 
-    State: (spool [A], spool' [A/s], P_a [Pa], P_b [Pa], x_m [m], v_m [m/s], x_g [m], v_g [m/s]).
+    State: :class:`NonlinearState` (spool [A], spool' [A/s], P_a [Pa], P_b [Pa], x_m [m],
+    v_m [m/s], x_g [m], v_g [m/s]).
     Each sample is split into ``substeps``; per sub-step the spool and the mechanics are advanced
     by their exact discretisations, and each chamber pressure by an exponential-Euler step
     (exact for the pressure equation linearised at the start of the sub-step), so the stiff
@@ -288,13 +319,12 @@ class NonlinearPlant:
 
     calibration: ValveCalibration = None  # type: ignore[assignment]  # set in __post_init__
 
-    def initial_state(self, ground: GroundSample = GROUND_AT_REST
-                      ) -> tuple[float, ...]:
+    def initial_state(self, ground: GroundSample = GROUND_AT_REST) -> NonlinearState:
         ps2 = 0.5 * self.params.supply_pressure_pa
-        return (0.0, 0.0, ps2, ps2, ground.x_m, 0.0, ground.x_m, ground.v_m_s)
+        return NonlinearState(0.0, 0.0, ps2, ps2, ground.x_m, 0.0, ground.x_m, ground.v_m_s)
 
-    def step(self, state: tuple[float, ...], current_a: float, ground0: GroundSample,
-             ground1: GroundSample) -> tuple[float, ...]:
+    def step(self, state: NonlinearState, current_a: float, ground0: GroundSample,
+             ground1: GroundSample) -> NonlinearState:
         prm = self.params
         k, u = self.calibration.edge_coeff, self.calibration.underlap_a
         ps, lam2 = prm.supply_pressure_pa, prm.laminar_pressure_pa ** 2
@@ -366,15 +396,15 @@ class NonlinearPlant:
                 xm = xg1 + stop
                 if (vm - vg1) * stop > 0.0:
                     vm = vg1
-        return (s, sd, pa, pb, xm, vm, ground1.x_m, ground1.v_m_s)
+        return NonlinearState(s, sd, pa, pb, xm, vm, ground1.x_m, ground1.v_m_s)
 
-    def output(self, state: tuple[float, ...]) -> PlantOutput:
+    def output(self, state: NonlinearState) -> PlantOutput:
         _, _, pa, pb, xm, vm, xg, vg = state
         y = xm - xg
         return PlantOutput(y, vm - vg, self.params.piston_area_m2 * (pa - pb), pa, pb, xm, vm,
                            abs(y) >= self.params.stroke_limit_m * (1.0 - 1e-9))
 
-    def derivatives(self, state: tuple[float, ...] | FloatArray, current_a: float,
+    def derivatives(self, state: NonlinearState | FloatArray, current_a: float,
                     ground: GroundSample) -> FloatArray:
         """Right-hand side of the same equations (no clamps), for a reference integrator."""
         prm = self.params
@@ -393,3 +423,15 @@ class NonlinearPlant:
             vm,
             acc,
         ])
+
+
+PlantKind = Literal["linear", "nonlinear"]
+
+
+def make_plant(kind: PlantKind, params: PlantParams, dt_s: float, substeps: int = 2) -> Plant:
+    """The plant model ``kind`` sampled at ``dt_s`` (``substeps``: the nonlinear model's)."""
+    if kind == "linear":
+        return LinearPlant(params, dt_s)
+    if kind == "nonlinear":
+        return NonlinearPlant(params, dt_s, substeps)
+    raise ValueError(f"plant kind {kind!r}: expected 'linear' or 'nonlinear'")

@@ -12,9 +12,9 @@ from typing import Literal
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from hydro_iso.core.command import ControllerStep
 from hydro_iso.core.control import Accelerometer
 from hydro_iso.core.ground import GroundMotion
-from hydro_iso.core.loop import ControllerStep
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 from hydro_iso.core.plant import GroundSample, NonlinearPlant, continuous_matrices
 

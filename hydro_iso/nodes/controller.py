@@ -51,14 +51,14 @@ from std_msgs.msg import Float64MultiArray
 from hydro_iso import contract
 from hydro_iso.core.command import GROUND_QUEUE_DEPTH, SupervisedController, Supervision
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
+from hydro_iso.core.watchdog import Rejections
 from hydro_iso.nodes import convert, qos, wire
-from hydro_iso.nodes.guard import InputGuard
+from hydro_iso.nodes.guard import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, InputGuard
 from hydro_iso.nodes.modes import check_mode
 from hydro_iso.nodes.params import SchemaNode
 from hydro_iso.nodes.runlog import CONTROLLER_COLUMNS, SampleLog
 from hydro_iso.nodes.spin import run_node
 from hydro_iso.nodes.timing import PeriodStats, steady_clock, timing_status
-from hydro_iso.nodes.watchdog import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, Rejections
 
 PLANT_CONSTANTS = ("transducer_v_per_m", "valve_driver_a_per_v", "stroke_limit_m")
 _DEFAULTS = Supervision()

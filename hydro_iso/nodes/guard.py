@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-from hydro_iso.nodes.watchdog import Rejections
+from hydro_iso.core.watchdog import Rejections
+
+#: /diagnostics: periodic rate, and the least spacing of the immediate reports of a change [s]
+DIAG_PERIOD_S = 1.0
+DIAG_MIN_SPACING_S = 0.5
 
 
 class InputGuard:

@@ -9,7 +9,7 @@ and t_k+1 (first-order hold), taken from ``/sim/ground``.
 
 * realtime: a deadline thread (:class:`~hydro_iso.nodes.timing.DeadlineLoop`) runs the
   samples at ``rate_hz`` on absolute deadlines of the steady clock.  Commands are latched by a
-  :class:`~hydro_iso.nodes.watchdog.CommandHold`: the newest command is held (as a DAC
+  :class:`~hydro_iso.core.watchdog.CommandHold`: the newest command is held (as a DAC
   does) until it is older than ``watchdog_timeout_s``, then the current ramps to zero over
   ``watchdog_ramp_s`` (defaults from the physics: README, "Faults, bad input and safe state").
   The first command after the start, a trip or a deactivation is approached from the safe
@@ -66,7 +66,6 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
-from hydro_iso.core.loop import make_plant
 from hydro_iso.core.params import (
     DEFAULT_PLANT_MODEL,
     PLANT_MODELS,
@@ -74,9 +73,15 @@ from hydro_iso.core.params import (
     PlantParams,
     check_rate,
 )
-from hydro_iso.core.plant import GROUND_AT_REST, GroundSample, PlantOutput
+from hydro_iso.core.plant import GROUND_AT_REST, GroundSample, PlantOutput, make_plant
+from hydro_iso.core.watchdog import (
+    WATCHDOG_RAMP_S,
+    WATCHDOG_TIMEOUT_S,
+    CommandHold,
+    Rejections,
+)
 from hydro_iso.nodes import convert, qos, wire
-from hydro_iso.nodes.guard import InputGuard
+from hydro_iso.nodes.guard import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, InputGuard
 from hydro_iso.nodes.modes import check_choice, check_mode, sample_stamp_ns
 from hydro_iso.nodes.params import NodeParameterError, SchemaLifecycleNode
 from hydro_iso.nodes.runlog import PLANT_COLUMNS, SampleLog
@@ -87,14 +92,6 @@ from hydro_iso.nodes.timing import (
     steady_clock,
     timing_status,
     wall_offset_ns,
-)
-from hydro_iso.nodes.watchdog import (
-    DIAG_MIN_SPACING_S,
-    DIAG_PERIOD_S,
-    WATCHDOG_RAMP_S,
-    WATCHDOG_TIMEOUT_S,
-    CommandHold,
-    Rejections,
 )
 
 ACK_TIMEOUT_S = 3.0  # at exit: longest wait for lagging reliable readers (e.g. a recorder)

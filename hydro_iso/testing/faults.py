@@ -28,8 +28,8 @@ from typing import Any
 
 from hydro_iso import contract
 from hydro_iso.config import config_dir
+from hydro_iso.core.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
 from hydro_iso.nodes import convert, processes
-from hydro_iso.nodes.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
 
 PERIOD_MS = 1.0
 FULL_SCALE_A = 0.02
@@ -309,8 +309,7 @@ def _passive_machine_m(log: dict[str, Any], kind: str) -> Any:
     import numpy as np
 
     from hydro_iso.config import load_settings
-    from hydro_iso.core.loop import make_plant
-    from hydro_iso.core.plant import GroundSample
+    from hydro_iso.core.plant import GroundSample, make_plant
 
     settings = load_settings()
     plant = make_plant(kind, settings.plant, 1e-3 * PERIOD_MS,  # type: ignore[arg-type]

@@ -28,11 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hydro_iso.core.command import ControllerStep
 from hydro_iso.core.control import Accelerometer
 from hydro_iso.core.ground import GroundMotion
-from hydro_iso.core.loop import ControllerStep, make_plant
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
-from hydro_iso.core.plant import GROUND_AT_REST, GroundSample, Plant
+from hydro_iso.core.plant import GROUND_AT_REST, GroundSample, Plant, make_plant
 
 RATE_HZ = 1000.0
 

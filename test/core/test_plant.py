@@ -15,7 +15,9 @@ from hydro_iso.core.plant import (
     GROUND_AT_REST,
     GroundSample,
     LinearPlant,
+    LinearState,
     NonlinearPlant,
+    NonlinearState,
     ValveCalibration,
     orifice,
 )
@@ -72,6 +74,31 @@ def test_static_stroke_per_ampere(current_ma: float) -> None:
     nl = NonlinearPlant(P, 1e-3, 2)
     y_nl = nl.output(hold(nl, i, 400)).stroke_m
     assert y_nl == pytest.approx(y_lin, rel=0.01)
+
+
+def test_typed_states_name_the_physics() -> None:
+    """The named state fields at a static hold: force balance A_p P_L = K_L y on the stroke,
+    the linear valve's flow all leakage (Q = K_ce P_L), the nonlinear spool at the current."""
+    i, g = 1e-3, GroundSample(2e-6, 0.0, 0.0)
+    lin = LinearPlant(P, 1e-3)
+    s = hold(lin, i, 2000, g)
+    assert isinstance(s, LinearState)
+    y = s.x_machine_m - s.x_ground_m
+    assert s.x_ground_m == g.x_m and s.v_ground_m_s == 0.0
+    assert P.piston_area_m2 * s.load_pressure_pa == pytest.approx(
+        P.load_stiffness_n_per_m * y, rel=1e-6)
+    assert s.flow_m3_s == pytest.approx(
+        P.flow_pressure_coeff_m3_per_s_per_pa * s.load_pressure_pa, rel=1e-6)
+    assert abs(s.flow_rate_m3_s2) < 1e-9 * s.flow_m3_s * P.valve_natural_freq_rad_s
+    nl = NonlinearPlant(P, 1e-3, 2)
+    t = hold(nl, i, 2000, g)
+    assert isinstance(t, NonlinearState)
+    out = nl.output(t)
+    assert (t.pressure_a_pa, t.pressure_b_pa) == (out.pressure_a_pa, out.pressure_b_pa)
+    assert out.stroke_m == t.x_machine_m - t.x_ground_m
+    assert P.piston_area_m2 * (t.pressure_a_pa - t.pressure_b_pa) == pytest.approx(
+        P.load_stiffness_n_per_m * out.stroke_m, rel=1e-6)
+    assert t.spool_a == pytest.approx(i, rel=1e-9) and abs(t.spool_rate_a_s) < 1e-9
 
 
 def test_nonlinear_plant_shows_supply_pressure_limit() -> None:

@@ -1,4 +1,4 @@
-"""The plant's command hold and watchdog (nodes.watchdog.CommandHold), without ROS: hand-computed
+"""The plant's command hold and watchdog (core.watchdog.CommandHold), without ROS: hand-computed
 sequences for the hold, the trip and ramp, bumpless resumption from the safe state (after a
 trip, a deactivation and at the start), and which late commands are taken."""
 
@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hydro_iso.nodes.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S, CommandHold
+from hydro_iso.core.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S, CommandHold
 
 MS = 1_000_000
 TAU_MS = 0.2 * 50.0  # resumption offset time constant: ramp_s / 5

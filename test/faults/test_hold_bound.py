@@ -10,7 +10,7 @@ import pytest
 
 from hydro_iso.config import load_case, load_controller, load_settings
 from hydro_iso.core.plant import NonlinearPlant
-from hydro_iso.nodes.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
+from hydro_iso.core.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
 from hydro_iso.testing import hold_bound
 
 S = load_settings()

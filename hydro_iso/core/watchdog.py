@@ -1,4 +1,7 @@
-"""Fault supervision of the loop nodes, without ROS or physics (unit-testable).
+"""The plant's safety watchdog and the drop counts of the loop, without ROS or physics.
+
+Used by the plant node and by the offline loop (:func:`hydro_iso.core.loop.simulate` with
+faults), so both hold, time out and ramp the valve current the same way.
 
 * :class:`CommandHold` (plant): latches the newest valve command at every sample instant (the
   DAC update) and holds it over the sample.  If no new command has arrived for more than
@@ -21,10 +24,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-
-#: /diagnostics: periodic rate, and the least spacing of the immediate reports of a change [s]
-DIAG_PERIOD_S = 1.0
-DIAG_MIN_SPACING_S = 0.5
 
 #: Watchdog defaults (the plant's ``watchdog_timeout_s`` and ``watchdog_ramp_s``), from the
 #: physics (README, "Faults, bad input and safe state"; :mod:`hydro_iso.testing.hold_bound`):
