@@ -50,6 +50,7 @@ from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
 from hydro_iso.core.command import GROUND_QUEUE_DEPTH, SupervisedController, Supervision
+from hydro_iso.core.pairing import LockstepController
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 from hydro_iso.core.watchdog import Rejections
 from hydro_iso.nodes import convert, qos, wire
@@ -120,8 +121,7 @@ class Controller(InputGuard, SchemaNode):
         self.create_subscription(Imu, contract.GROUND_IMU.name, self._on_imu, imu_qos,
                                  raw=True)
         self.log = SampleLog(CONTROLLER_COLUMNS)
-        self._imu_by_stamp: dict[int, float] = {}  # lockstep: ground samples by stamp
-        self._pending: dict[int, float] = {}  # lockstep: feedback stamp -> stroke
+        self.lockstep = LockstepController()  # lockstep: which sample is answered when
         self._last_stamp: int | None = None
         self.samples = 0
         self.saturations = 0
@@ -171,7 +171,7 @@ class Controller(InputGuard, SchemaNode):
             self._reject(topic, str(err))
             return
         if self.mode == "lockstep":
-            self._imu_by_stamp[stamp] = accel
+            self.lockstep.ground(stamp, accel)
             self._drain()
             return
         skew = self._skewed(stamp)
@@ -193,8 +193,7 @@ class Controller(InputGuard, SchemaNode):
             self._reject(topic, str(err))
             return
         if self.mode == "lockstep":
-            if self._last_stamp is None or j.stamp_ns > self._last_stamp:
-                self._pending[j.stamp_ns] = j.position
+            if self.lockstep.feedback(j.stamp_ns, j.position):
                 self._drain()
             return
         skew = self._skewed(j.stamp_ns)
@@ -241,18 +240,12 @@ class Controller(InputGuard, SchemaNode):
     def _drain(self) -> None:
         """Lockstep: process pending feedback samples in stamp order while their ground
         sample is there (the calls of the offline loop, in its order)."""
-        while self._pending:
-            stamp = min(self._pending)
-            accel = self._imu_by_stamp.pop(stamp, None)
-            if accel is None:
-                return
+        for stamp, accel, stroke in self.lockstep.ready():
             t0 = time.perf_counter_ns()
             self.core.ground(stamp, accel)
-            current = self.core.feedback(stamp, self._pending.pop(stamp), stamp)
+            current = self.core.feedback(stamp, stroke, stamp)
             self.core.drain_events()  # lockstep: no faults to report (the offline sequence)
             self._publish_command(stamp, 0.0 if current is None else current, t0)
-            for old in [s for s in self._imu_by_stamp if s < stamp]:
-                del self._imu_by_stamp[old]
 
     def _publish_command(self, stamp_ns: int, current: float, t0: int) -> None:
         """Publish the command answering feedback sample ``stamp_ns`` at once."""

@@ -66,6 +66,12 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
+from hydro_iso.core.pairing import (
+    LockstepPlant,
+    PlantStepper,
+    StampedGround,
+    Stepped,
+)
 from hydro_iso.core.params import (
     DEFAULT_PLANT_MODEL,
     PLANT_MODELS,
@@ -73,7 +79,7 @@ from hydro_iso.core.params import (
     PlantParams,
     check_rate,
 )
-from hydro_iso.core.plant import GROUND_AT_REST, GroundSample, PlantOutput, make_plant
+from hydro_iso.core.plant import GROUND_AT_REST, GroundSample, PlantOutput, PlantState, make_plant
 from hydro_iso.core.watchdog import (
     WATCHDOG_RAMP_S,
     WATCHDOG_TIMEOUT_S,
@@ -182,8 +188,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self.ground_on_time = 0  # realtime: samples whose ground had the sample's own stamp
         self.non_finite_states = 0
         self.samples_done = 0
-        self.k = -1
-        self.out: PlantOutput | None = None
+        self.stepper: PlantStepper | None = None  # the model and its state (configure)
+        self.lockstep: LockstepPlant | None = None
         self.lifecycle = "unconfigured"
         self.active = False
         self._done = False
@@ -206,6 +212,20 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             self.trigger_activate()
             if not self.active:
                 raise NodeParameterError(f"{name}: autostart failed ({self.lifecycle})")
+
+    @property
+    def k(self) -> int:
+        """The sample the plant is at (-1: not started)."""
+        return -1 if self.stepper is None else self.stepper.k
+
+    @property
+    def out(self) -> PlantOutput | None:
+        """The plant's output at sample :attr:`k`."""
+        return None if self.stepper is None else self.stepper.output
+
+    @property
+    def state(self) -> PlantState | None:
+        return None if self.stepper is None else self.stepper.state
 
     # -- lifecycle ----------------------------------------------------------------------------
 
@@ -279,18 +299,15 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self._ground_sub = self.create_subscription(
             JointState, contract.SIM_GROUND.name, self._on_ground, sq, raw=True)
         # sample state (owned by the deadline thread in realtime, the executor in lockstep)
-        self.k = -1
-        self.state: tuple[float, ...] = ()
-        self.out = None
-        self._g_now = GROUND_AT_REST
+        if lockstep:
+            self.lockstep = LockstepPlant(self.plant, self.rate_hz, self.ground_input == "sim",
+                                          RECORDER_WINDOW_STEPS)
+            self.stepper = self.lockstep.stepper
+        else:
+            self.stepper = PlantStepper(self.plant)
         self._held_a = 0.0
         # inputs
-        self._ground_newest: GroundSample | None = (GROUND_AT_REST if self.ground_input == "none"
-                                                    else None)
-        self._ground_by_stamp: dict[int, GroundSample] = {}
-        self._ground_recent: deque[tuple[int, GroundSample]] = deque(maxlen=32)
-        self._ground_lock = threading.Lock()
-        self._cmd_by_stamp: dict[int, float] = {}
+        self.ground_in = StampedGround()  # realtime
         self._stamp0_ns: int | None = None  # realtime: stamp of sample 0
         self._offset_ns = wall_offset_ns()
         self._created = time.monotonic()
@@ -299,9 +316,7 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                                               autostart=False)
         self._entities = [self._js_pub, self._pa_pub, self._pb_pub, self._machine_pub,
                           self._clock_pub, self._cmd_sub, self._ground_sub, self._start_timer]
-        self._ground_newest_stamp: int | None = None
         # lockstep: flow control with a recorder (contract.RECORDER_PROGRESS)
-        self._recorded_ns = -self.period_ns  # newest /clock the recorder has written
         self._recorder_paced = False  # a progress publisher is matched (checked in _supervise)
         self._recorder_waiting_since: float | None = None
         self._recorder_stalled = False
@@ -350,7 +365,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             if cmd.answers_stamp_ns is None:
                 self._reject(contract.VALVE_COMMANDS.name, "lockstep: no stamp label")
                 return
-            self._cmd_by_stamp[cmd.answers_stamp_ns] = cmd.current_a
+            assert self.lockstep is not None
+            self.lockstep.command(cmd.answers_stamp_ns, cmd.current_a)
             self._advance()
             return
         dropped = self.hold.command(cmd.current_a, now, cmd.answers_stamp_ns)
@@ -383,17 +399,13 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             if self.max_stamp_skew_s > 0 and abs(skew) > self.max_stamp_skew_s:
                 self._reject(topic, f"stamp {skew:+.3f} s from the wall clock")
                 return
-            if self._ground_newest_stamp is not None and stamp <= self._ground_newest_stamp:
-                self._reject(topic, "stamp not after the previous sample (repeated or old)")
-                return
-            self._ground_newest_stamp = stamp
-        if self.mode == "lockstep":
-            self._ground_by_stamp[stamp] = g
-            self._advance()
+            why = self.ground_in.push(stamp, g)
+            if why:
+                self._reject(topic, why)
         else:
-            with self._ground_lock:
-                self._ground_recent.append((stamp, g))
-            self._ground_newest = g
+            assert self.lockstep is not None
+            self.lockstep.ground(stamp, g)
+            self._advance()
 
     # -- start --------------------------------------------------------------------------------
 
@@ -408,10 +420,11 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             ground = (self.ground_input == "none"
                       or self.count_publishers(self._ground_sub.topic_name) > 0)
             return commands and ground and listeners
+        ground = self.ground_input == "none" or self.ground_in.newest is not None
         waited = time.monotonic() - self._created
         if waited > self.start_timeout_s:
-            return self._ground_newest is not None
-        return self._ground_newest is not None and commands and listeners
+            return ground
+        return ground and commands and listeners
 
     def _maybe_start(self) -> None:
         if not self._peers_ready():
@@ -453,31 +466,28 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
 
     def _ground_for(self, stamp_ns: int) -> GroundSample:
         """Realtime: the newest ground sample stamped at or before ``stamp_ns``."""
-        with self._ground_lock:
-            recent = tuple(self._ground_recent)
-        for stamp, g in reversed(recent):
-            if stamp <= stamp_ns:
-                self.ground_on_time += stamp == stamp_ns
-                return g
-        return self._g_now if self.k >= 0 else (self._ground_newest or GROUND_AT_REST)
+        g, on_time = self.ground_in.at(stamp_ns)
+        if g is not None:
+            self.ground_on_time += on_time
+            return g
+        assert self.stepper is not None
+        return self.stepper.ground if self.k >= 0 else (self.ground_in.newest or GROUND_AT_REST)
 
     def _tick(self, k: int, deadline_ns: int) -> bool:
         """Realtime sample k (deadline on the steady clock): advance, report, latch."""
         stamp = deadline_ns + self._offset_ns
         g = self._ground_for(stamp) if self.ground_input == "sim" else GROUND_AT_REST
-        if self.k < 0:
-            self.state = self.plant.initial_state(g)
+        st = self.stepper
+        assert st is not None
+        if st.k < 0:
+            out = st.start(k, g)
         else:
-            new = self.plant.step(self.state, self._held_a, self._g_now, g)
-            if all(map(math.isfinite, new)):
-                self.state = new
-            else:  # cannot happen with validated inputs; never let a NaN into the state
+            if not st.advance(k, self._held_a, g):
+                # cannot happen with validated inputs; never let a NaN into the state
                 self.non_finite_states += 1
                 self.hold.disable()
-        self.k = k
-        self._g_now = g
-        out = self.plant.output(self.state)
-        self.out = out
+            assert st.output is not None
+            out = st.output
         if self._stamp0_ns is None:  # before the first publish: commands answering it count
             self._stamp0_ns = stamp - k * self.period_ns
             self.hold.run_start_ns = self._stamp0_ns
@@ -494,63 +504,39 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         return True
 
     def _advance(self) -> None:
-        """Lockstep: take every step whose inputs are there."""
-        rate = self.rate_hz
+        """Lockstep: take every step whose inputs are there (:class:`LockstepPlant`)."""
+        seq = self.lockstep
+        assert seq is not None
         while not self._done and self._lockstep_t0 is not None and self.active:
-            if self.k < 0:
-                g0 = self._ground_at(sample_stamp_ns(0, rate))
-                if g0 is None:
-                    return
-                self.state = self.plant.initial_state(g0)
-                self.k, self._g_now = 0, g0
-                self._report_lockstep()
-                continue
-            k = self.k
-            if self._recorder_behind(k + 1):
-                return  # resumed by _on_recorder_progress
-            g1 = self._ground_at(sample_stamp_ns(k + 1, rate))
-            if g1 is None:
+            step = seq.advance()
+            if isinstance(step, str):
+                if step == "recorder" and self._recorder_waiting_since is None:
+                    self._recorder_waiting_since = time.monotonic()  # resumed by its progress
                 return
-            if k >= 1:
-                current = self._cmd_by_stamp.pop(sample_stamp_ns(k - 1, rate), None)
-                if current is None:
+            if isinstance(step, Stepped):
+                self.non_finite_states += not step.finite
+                self._log_row(step.k, sample_stamp_ns(step.k, self.rate_hz), step.ground,
+                              step.current_a, step.before, 0.0)
+                self._held_a = step.current_a
+                if self.samples_done >= self.n_samples:
+                    self._done = True
                     return
-            else:
-                current = 0.0
-            assert self.out is not None
-            self._log_row(k, sample_stamp_ns(k, rate), self._g_now, current, self.out, 0.0)
-            self._held_a = current
-            self.state = self.plant.step(self.state, current, self._g_now, g1)
-            self._ground_by_stamp.pop(sample_stamp_ns(k, rate), None)
-            self.k, self._g_now = k + 1, g1
-            if self.samples_done >= self.n_samples:
-                self._done = True
-                return
             self._report_lockstep()
 
     def _on_recorder_progress(self, msg: bytes | Clock) -> None:
         try:
-            self._recorded_ns = (wire.clock_ns(msg) if isinstance(msg, bytes)
-                                 else convert.from_time(msg.clock))
+            recorded_ns = (wire.clock_ns(msg) if isinstance(msg, bytes)
+                           else convert.from_time(msg.clock))
         except convert.ConversionError as err:
             self._reject(contract.RECORDER_PROGRESS.name, str(err))
             return
+        assert self.lockstep is not None
+        self.lockstep.recorded(recorded_ns)
         since = self._recorder_waiting_since
         if since is not None:
             self._recorder_wait_s += time.monotonic() - since
             self._recorder_waiting_since = None
         self._advance()
-
-    def _recorder_behind(self, k: int) -> bool:
-        """Lockstep: True while step ``k`` is more than the window ahead of the recorder."""
-        if not self._recorder_paced or self._recorder_stalled:
-            return False
-        ahead = sample_stamp_ns(k, self.rate_hz) - self._recorded_ns
-        if ahead <= RECORDER_WINDOW_STEPS * self.period_ns:
-            return False
-        if self._recorder_waiting_since is None:
-            self._recorder_waiting_since = time.monotonic()
-        return True
 
     def _check_recorder(self) -> None:
         """Timer (lockstep): pace to a recorder while one publishes its progress; give up
@@ -570,21 +556,19 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             self.get_logger().warning(
                 f"lockstep: the recorder made no progress for {RECORDER_STALL_S:g} s; "
                 "continuing unpaced (it may lose messages)")
+        assert self.lockstep is not None
+        self.lockstep.paced = self._recorder_paced and not self._recorder_stalled
         if resume:
             self._advance()
 
-    def _ground_at(self, stamp_ns: int) -> GroundSample | None:
-        if self.ground_input == "none":
-            return GROUND_AT_REST
-        return self._ground_by_stamp.get(stamp_ns)
-
     def _report_lockstep(self) -> None:
-        assert self._clock_pub is not None
-        self.out = self.plant.output(self.state)
+        assert self._clock_pub is not None and self.stepper is not None
+        out = self.stepper.output
+        assert out is not None
         # /clock first: the ground sample it asks for is the next step's critical path (the
         # command answering this sample is needed one step later); 4 publishes earlier
         self._clock_pub.publish(wire.clock_bytes(sample_stamp_ns(self.k + 1, self.rate_hz)))
-        self._publish_output(sample_stamp_ns(self.k, self.rate_hz), self.out)
+        self._publish_output(sample_stamp_ns(self.k, self.rate_hz), out)
 
     # -- results ------------------------------------------------------------------------------
 

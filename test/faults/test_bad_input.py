@@ -182,9 +182,9 @@ def test_plant_drops_bad_input_and_its_state_stays_finite(plant: Any, batch: lis
             node._on_command(serialize_message(msg))
             used = node.commands == cmds0 + 1
         else:
-            stamp0 = node._ground_newest_stamp
+            stamp0 = node.ground_in.newest_stamp_ns
             node._on_ground(serialize_message(msg))
-            used = node._ground_newest_stamp != stamp0
+            used = node.ground_in.newest_stamp_ns != stamp0
         assert (node.bad_messages - bad0) + int(used) == 1, "neither used nor counted"
         node._tick(max(node.k + 1, 0), time.perf_counter_ns())
         assert all(math.isfinite(x) for x in node.state), node.state
