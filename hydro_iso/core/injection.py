@@ -13,7 +13,8 @@ dup-ground          samples  ARG ground samples from T arrive twice
 freeze-ground       samples  the accelerometer repeats its value at T for ARG samples
                              (fresh stamps: a stuck sensor)
 stall-controller    s        the controller process stops for ARG s (SIGSTOP): the plant
-                             holds the last command; afterwards the newest QUEUE_DEPTH
+                             holds the last command (its watchdog ramps it to 0 A after the
+                             timeout, core.watchdog); afterwards the newest QUEUE_DEPTH
                              feedback and GROUND_QUEUE_DEPTH ground samples arrive at
                              once, older ones are lost (the readers' KEEP_LAST depths)
 stall-ground        s        the ground emulator stops for ARG s: the sample due at T comes
@@ -23,10 +24,11 @@ stall-ground        s        the ground emulator stops for ARG s: the sample due
 start-controller    --       no controller before T (the plant holds 0 A); it starts at T
                              from scratch, the ground already moving
 restart-controller  s        the controller dies at T, a new process starts ARG s later
-                             (the plant holds the last command meanwhile)
+                             (the plant holds the last command meanwhile, as above)
 restart-plant       s        the plant (or its driver) dies at T: no feedback, valve at
                              0 A; a new plant starts ARG s later from rest on the moving
-                             ground
+                             ground (a new watchdog: commands answering the old plant's
+                             samples are dropped)
 =================== ======== ===========================================================
 """
 

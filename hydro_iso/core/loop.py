@@ -36,6 +36,7 @@ from hydro_iso.core.params import (
     with_changes,
 )
 from hydro_iso.core.plant import GroundSample, PlantKind, make_plant
+from hydro_iso.core.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S, CommandHold
 
 FloatArray = np.ndarray
 
@@ -75,13 +76,19 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
              ctrl: ControllerParams | None, sensor: SensorParams,
              plant_kind: PlantKind = "linear", substeps: int = 2,
              faults: tuple[Fault, ...] | list[Fault] = (),
-             supervision: Supervision | None = None) -> SimResult:
+             supervision: Supervision | None = None,
+             watchdog_timeout_s: float = WATCHDOG_TIMEOUT_S,
+             watchdog_ramp_s: float = WATCHDOG_RAMP_S) -> SimResult:
     """Run the closed loop offline (``ctrl=None``: passive mount, zero valve current).
 
     Sample k is stamped k / rate; the controller is a :class:`SupervisedController` fed as the
     lockstep nodes feed it (ground sample k, then feedback sample k).  ``faults``
     (:mod:`hydro_iso.core.injection`) change which samples reach it, when, and which
-    processes run."""
+    processes run; with faults the valve current goes through the realtime plant's
+    :class:`~hydro_iso.core.watchdog.CommandHold` (``watchdog_timeout_s``, ``watchdog_ramp_s``;
+    a new one per plant process), so a stalled or dead controller trips and ramps to 0 A, and
+    the commands resume bumplessly, as on the node.  Without faults the plant applies the
+    command answering the previous sample, as in lockstep."""
     check_rate(rate_hz, plant_params)
     dt = 1.0 / rate_hz
     # offline, the ground is sampled at the loop rate
@@ -95,6 +102,14 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
 
     def new_controller() -> SupervisedController:
         return SupervisedController(plant_params, ctrl, sensor, supervision)
+
+    period_ns = sample_stamp_ns(1, rate_hz)
+
+    def new_hold(first_stamp_ns: int) -> CommandHold:  # a plant process's, from its start
+        h = CommandHold(period_ns, watchdog_timeout_s * rate_hz, watchdog_ramp_s,
+                        plant_params.valve_max_current_a)
+        h.run_start_ns = first_stamp_ns
+        return h
 
     ctl: SupervisedController | None = None if 0 in plan.absent else new_controller()
     state = plant.initial_state(GroundSample(float(gx[0]), float(gv[0]), float(ga[0])))
@@ -125,15 +140,18 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
         n_faulty = 0
     else:
         n_faulty = n
+    hold = new_hold(0)
     for k in range(n_faulty):
         g_now = g_next
         g_next = GroundSample(gxl[k + 1], gvl[k + 1], gal[k + 1])
         stamp = sample_stamp_ns(k, rate_hz)
         if k in plan.plant_starts:  # a new plant process: from rest on the moving ground
             state = plant.initial_state(g_now)
-            latest_a = 0.0
+            hold = new_hold(stamp)
         plant_up = k not in plan.plant_down
-        applied_a = latest_a if plant_up else 0.0
+        # the hold latches what arrived before this sample; commands arrive mid-period
+        applied_a = hold.latch(stamp) if plant_up else 0.0
+        arrival_ns = stamp + period_ns // 2
         out = plant.output(state)
         measured.append(accel.update(g_now.a_m_s2))
         value = measured[plan.frozen_source(k)]
@@ -158,7 +176,7 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
                 ctl.ground(*ground_now[0])
                 answer = ctl.feedback(*feedback_now[0], stamp)
                 if answer is not None:
-                    latest_a = answer
+                    hold.command(answer, arrival_ns, feedback_now[0][0])
             else:  # in stamp order, a ground sample before the feedback of its stamp
                 msgs = sorted([(s, 0, v) for s, v in ground_now]
                               + [(s, 1, v) for s, v in feedback_now])
@@ -168,7 +186,7 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
                     else:
                         answer = ctl.feedback(s, v, stamp)
                         if answer is not None:
-                            latest_a = answer
+                            hold.command(answer, arrival_ns, s)
             ctl.check(stamp)
             ctl.drain_events()
         if ctl is None:

@@ -18,6 +18,7 @@ import pytest
 from hydro_iso.config import load_case, load_controller, load_settings
 from hydro_iso.core.injection import FaultSpecError, parse_fault
 from hydro_iso.core.loop import SimResult, simulate
+from hydro_iso.core.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
 
 DURATION_S = 3.0
 RATE_HZ = 1000.0
@@ -87,6 +88,26 @@ def test_restart_starts_from_a_safe_command(runs: Runs, spec: str) -> None:
     assert at_limit.mean() <= 0.05
     w = (run.t_s >= run.t_s[k] + 0.5) & (run.t_s < run.t_s[k] + 0.7)
     assert np.std(run.machine_m[w]) < 0.5 * np.std(runs.passive.machine_m[w])
+
+
+def test_stalled_controller_trips_the_plants_hold_and_ramps_to_zero(runs: Runs) -> None:
+    """A stall longer than the watchdog timeout goes through the plant's CommandHold offline as
+    on the node: the newest command held for the timeout, then a ramp at full scale per
+    ``WATCHDOG_RAMP_S`` to 0 A (reached within timeout + ramp); after the stall the commands
+    resume without a current step larger than the fault-free run's largest."""
+    run = faulted("stall-controller@1.3:0.3")
+    i, k0 = run.current_a, round(1.3 * RATE_HZ)  # i[k0]: the answer to the last sample k0 - 1
+    kt = k0 + round(WATCHDOG_TIMEOUT_S * RATE_HZ)
+    assert i[k0] != 0.0 and np.all(i[k0:kt + 1] == i[k0]), "not held for the timeout"
+    per_sample = runs.limit_a / (WATCHDOG_RAMP_S * RATE_HZ)
+    j = np.arange(round(WATCHDOG_RAMP_S * RATE_HZ) + 2)
+    np.testing.assert_allclose(np.abs(i[kt + j]), np.maximum(abs(i[kt]) - j * per_sample, 0.0),
+                               rtol=0, atol=1e-9 * runs.limit_a, err_msg="not the hold's ramp")
+    k_safe = kt + round(WATCHDOG_RAMP_S * RATE_HZ) + 1
+    k_back = round(1.6 * RATE_HZ)
+    assert np.all(i[k_safe:k_back + 1] == 0.0), "not at 0 A within timeout + ramp"
+    resumed = np.abs(np.diff(i[k_back:k_back + 200])).max()
+    assert 0.0 < resumed <= np.abs(np.diff(runs.ideal.current_a)).max()
 
 
 def test_fault_free_equals_no_faults(runs: Runs) -> None:
