@@ -108,7 +108,7 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
     def new_hold(first_stamp_ns: int) -> CommandHold:  # a plant process's, from its start
         h = CommandHold(period_ns, watchdog_timeout_s * rate_hz, watchdog_ramp_s,
                         plant_params.valve_max_current_a)
-        h.run_start_ns = first_stamp_ns
+        h.start_run(first_stamp_ns)
         return h
 
     ctl: SupervisedController | None = None if 0 in plan.absent else new_controller()

@@ -115,6 +115,11 @@ class CommandHold:
         self.received_ns = received_ns
         return ""
 
+    def start_run(self, first_stamp_ns: int) -> None:
+        """The plant's first sample is stamped ``first_stamp_ns``: labelled commands answering
+        an earlier one answer another plant process (dropped)."""
+        self.run_start_ns = first_stamp_ns
+
     def disable(self) -> None:
         """Force the safe state: ramp to zero, ignore commands until :meth:`enable`."""
         self.enabled = False

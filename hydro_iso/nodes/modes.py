@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
+from hydro_iso.core.command import sample_stamp_ns as sample_stamp_ns  # the one grid
 from hydro_iso.nodes.params import NodeParameterError
 
 Mode = Literal["realtime", "lockstep"]
@@ -24,11 +25,6 @@ def check_choice(node_name: str, name: str, value: str, allowed: tuple[str, ...]
         raise NodeParameterError(
             f"{node_name}: {name} = {value!r}; allowed: {', '.join(allowed)}")
     return value
-
-
-def sample_stamp_ns(k: int, rate_hz: float) -> int:
-    """Stamp [ns] of sample ``k`` on the lockstep grid ``t_k = k / rate_hz``."""
-    return round(k * 1e9 / rate_hz)
 
 
 def sample_index(stamp_ns: int, rate_hz: float) -> int:

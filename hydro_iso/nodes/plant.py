@@ -66,6 +66,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
+from hydro_iso.core.command import sample_stamp_ns
 from hydro_iso.core.pairing import (
     LockstepPlant,
     PlantStepper,
@@ -88,7 +89,7 @@ from hydro_iso.core.watchdog import (
 )
 from hydro_iso.nodes import convert, qos, wire
 from hydro_iso.nodes.guard import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, InputGuard
-from hydro_iso.nodes.modes import check_choice, check_mode, sample_stamp_ns
+from hydro_iso.nodes.modes import check_choice, check_mode
 from hydro_iso.nodes.params import NodeParameterError, SchemaLifecycleNode
 from hydro_iso.nodes.runlog import PLANT_COLUMNS, SampleLog
 from hydro_iso.nodes.spin import run_node
@@ -490,7 +491,7 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             out = st.output
         if self._stamp0_ns is None:  # before the first publish: commands answering it count
             self._stamp0_ns = stamp - k * self.period_ns
-            self.hold.run_start_ns = self._stamp0_ns
+            self.hold.start_run(self._stamp0_ns)
         if self.active:
             self._publish_output(stamp, out)
         self._held_a = self.hold.latch(time.perf_counter_ns())

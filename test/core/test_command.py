@@ -281,7 +281,6 @@ def test_stale_feedback_is_not_answered() -> None:
 
 def test_queue_constants_match_the_nodes() -> None:
     from hydro_iso.nodes import qos
-    from hydro_iso.nodes.modes import sample_stamp_ns as node_stamp
 
     assert QUEUE_DEPTH == qos.SAMPLE_DEPTH
     assert GROUND_QUEUE_DEPTH > 200
@@ -290,8 +289,6 @@ def test_queue_constants_match_the_nodes() -> None:
     from hydro_iso.nodes.timing import DeadlineLoop
     behind = inspect.signature(DeadlineLoop.__init__).parameters["max_behind"].default
     assert behind == GROUND_CATCH_UP_PERIODS
-    assert all(node_stamp(k, r) == sample_stamp_ns(k, r) for k in (0, 1, 12345)
-               for r in (1000.0, 2000.0, 3000.0))
 
 
 def test_restart_ramps_the_new_command_in() -> None:
