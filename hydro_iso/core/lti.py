@@ -1,7 +1,7 @@
 """Frequency-domain analysis of the sampled closed loop (linear plant, unsaturated controller).
 
 Everything is evaluated on the same discrete models the simulation runs: the exactly discretised
-linear plant (current zero-order held, ground first-order held), the Tustin command generator,
+linear plant (current zero-order held, ground Hermite-interpolated), the Tustin command generator,
 the PID polynomials of :func:`hydro_iso.core.control.controller_tf` and one sample of delay.
 For a ground motion x_g = e^{j w t}, the machine motion at the sample instants is T(w) x_g.
 """

@@ -15,7 +15,8 @@ edges with the orifice equation (regularised square root), one pressure state pe
 volume that changes with stroke, pressures kept within [cavitation, supply], and end stops.
 
 Both plants hold the current constant over a sample (the DAC's zero-order hold) and take the
-ground as piecewise linear between samples (first-order hold).
+ground between samples as the cubic Hermite interpolant of its sampled displacement and
+velocity (:func:`discretize_hermite`; exact for cubic motion).
 """
 
 from __future__ import annotations
@@ -100,7 +101,8 @@ class Plant(Protocol):
 
     def step(self, state: Any, current_a: float, ground0: GroundSample,
              ground1: GroundSample) -> PlantState:
-        """Advance one sample ``dt_s`` with the current held and the ground linear in time."""
+        """Advance one sample ``dt_s`` with the current held and the ground the cubic Hermite
+        interpolant of ``ground0`` and ``ground1``."""
         ...
 
     def output(self, state: Any) -> PlantOutput: ...

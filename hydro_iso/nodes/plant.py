@@ -5,7 +5,9 @@ Per sample k it reports the core plant's output at t_k on ``/joint_states`` (str
 velocity, piston force), ``/actuator/pressure_a|b`` and ``/sim/machine``, and advances the
 core plant from t_k to t_k+1 with the valve current latched at t_k (the newest command: the one
 computed from sample k-1, i.e. one sample of computation delay) and the ground sampled at t_k
-and t_k+1 (first-order hold), taken from ``/sim/ground``.
+and t_k+1 (cubic Hermite interpolant of displacement and velocity), taken from
+``/sim/ground``.  Which command and which ground samples a step takes is decided by the
+ROS-free units of :mod:`hydro_iso.core.pairing`; this node moves messages in and out.
 
 * realtime: a deadline thread (:class:`~hydro_iso.nodes.timing.DeadlineLoop`) runs the
   samples at ``rate_hz`` on absolute deadlines of the steady clock.  Commands are latched by a
