@@ -7,9 +7,9 @@ ROS (stamps and values in, decisions out).
   ``t`` takes the newest stamped at or before ``t``.
 * :class:`LockstepPlant` (plant, lockstep): step k -> k+1 is taken once the ground sample
   stamped t_k+1 and the command answering sample k-1 (by its stamp label) are there, and (when
-  paced by a recorder) sample k+1 is at most ``window_steps`` ahead of the newest /clock the
-  recorder has written.  The sequence of :func:`hydro_iso.core.loop.simulate`, sample for
-  sample.
+  paced by a recorder, :class:`RecorderPacing`) sample k+1 is at most ``window_steps`` ahead
+  of the newest /clock the recorder has written.  The sequence of
+  :func:`hydro_iso.core.loop.simulate`, sample for sample.
 * :class:`LockstepController` (controller, lockstep): feedback samples are answered strictly in
   stamp order, each once its ground sample (same stamp) is there.
 """
@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Literal, NamedTuple
 
 from hydro_iso.core.command import sample_stamp_ns
@@ -109,12 +110,56 @@ class Stepped(NamedTuple):
 Wait = Literal["ground", "command", "recorder"]
 
 
+class RecorderPacing:
+    """Lockstep flow control with a recorder: paced while its progress is published
+    (:meth:`matched`), until it makes no progress for ``stall_s`` while the steps wait for it
+    (then unpaced for good: it may lose messages, the run goes on).  ``clock``: seconds."""
+
+    def __init__(self, stall_s: float = 5.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.stall_s = stall_s
+        self.clock = clock
+        self.present = False  # a progress publisher is matched
+        self.stalled = False
+        self.waiting_since: float | None = None
+        self.wait_s = 0.0  # time the steps waited for the recorder (a figure)
+
+    @property
+    def active(self) -> bool:
+        return self.present and not self.stalled
+
+    def matched(self, present: bool) -> bool:
+        """Whether a progress publisher is matched; True if that changed."""
+        if present == self.present:
+            return False
+        self.present, self.waiting_since = present, None
+        return True
+
+    def wait(self) -> None:
+        """The next step waits for the recorder."""
+        if self.waiting_since is None:
+            self.waiting_since = self.clock()
+
+    def progressed(self) -> None:
+        if self.waiting_since is not None:
+            self.wait_s += self.clock() - self.waiting_since
+            self.waiting_since = None
+
+    def check_stall(self) -> bool:
+        """True once: the recorder has made no progress for ``stall_s`` while waited for."""
+        since = self.waiting_since
+        if since is None or self.stalled or self.clock() - since <= self.stall_s:
+            return False
+        self.stalled = True
+        return True
+
+
 class LockstepPlant:
     """The plant's lockstep sequence (module docstring).  ``ground_input=False``: the ground is
     at rest, no ground samples are awaited."""
 
     def __init__(self, plant: Plant, rate_hz: float, ground_input: bool = True,
-                 window_steps: int = 50) -> None:
+                 window_steps: int = 50, pacing: RecorderPacing | None = None) -> None:
         self.stepper = PlantStepper(plant)
         self.rate_hz = rate_hz
         self.period_ns = round(1e9 / rate_hz)
@@ -123,7 +168,7 @@ class LockstepPlant:
         self._ground: dict[int, GroundSample] = {}
         self._commands: dict[int, float] = {}
         self.recorded_ns = -self.period_ns  # newest /clock the recorder has written
-        self.paced = False  # wait for the recorder (its progress is being published)
+        self.pacing = pacing or RecorderPacing()
 
     @property
     def k(self) -> int:
@@ -141,6 +186,7 @@ class LockstepPlant:
     def recorded(self, stamp_ns: int) -> None:
         """The recorder has written the /clock of ``stamp_ns``."""
         self.recorded_ns = stamp_ns
+        self.pacing.progressed()
 
     def _ground_at(self, k: int) -> GroundSample | None:
         if not self.ground_input:
@@ -156,8 +202,9 @@ class LockstepPlant:
                 return "ground"
             return Started(st.start(0, g0))
         k = st.k
-        if self.paced and (sample_stamp_ns(k + 1, self.rate_hz) - self.recorded_ns
-                           > self.window_steps * self.period_ns):
+        if self.pacing.active and (sample_stamp_ns(k + 1, self.rate_hz) - self.recorded_ns
+                                   > self.window_steps * self.period_ns):
+            self.pacing.wait()
             return "recorder"
         g1 = self._ground_at(k + 1)
         if g1 is None:

@@ -72,6 +72,7 @@ from hydro_iso.core.command import sample_stamp_ns
 from hydro_iso.core.pairing import (
     LockstepPlant,
     PlantStepper,
+    RecorderPacing,
     StampedGround,
     Stepped,
 )
@@ -304,7 +305,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         # sample state (owned by the deadline thread in realtime, the executor in lockstep)
         if lockstep:
             self.lockstep = LockstepPlant(self.plant, self.rate_hz, self.ground_input == "sim",
-                                          RECORDER_WINDOW_STEPS)
+                                          RECORDER_WINDOW_STEPS,
+                                          RecorderPacing(RECORDER_STALL_S))
             self.stepper = self.lockstep.stepper
         else:
             self.stepper = PlantStepper(self.plant)
@@ -320,10 +322,6 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self._entities = [self._js_pub, self._pa_pub, self._pb_pub, self._machine_pub,
                           self._clock_pub, self._cmd_sub, self._ground_sub, self._start_timer]
         # lockstep: flow control with a recorder (contract.RECORDER_PROGRESS)
-        self._recorder_paced = False  # a progress publisher is matched (checked in _supervise)
-        self._recorder_waiting_since: float | None = None
-        self._recorder_stalled = False
-        self._recorder_wait_s = 0.0  # time the steps waited for the recorder (a figure)
         if lockstep:
             self._progress_sub = self.create_subscription(
                 Clock, contract.RECORDER_PROGRESS.name, self._on_recorder_progress,
@@ -513,9 +511,7 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         while not self._done and self._lockstep_t0 is not None and self.active:
             step = seq.advance()
             if isinstance(step, str):
-                if step == "recorder" and self._recorder_waiting_since is None:
-                    self._recorder_waiting_since = time.monotonic()  # resumed by its progress
-                return
+                return  # resumed by the input it waits for
             if isinstance(step, Stepped):
                 self.non_finite_states += not step.finite
                 self._log_row(step.k, sample_stamp_ns(step.k, self.rate_hz), step.ground,
@@ -535,32 +531,24 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             return
         assert self.lockstep is not None
         self.lockstep.recorded(recorded_ns)
-        since = self._recorder_waiting_since
-        if since is not None:
-            self._recorder_wait_s += time.monotonic() - since
-            self._recorder_waiting_since = None
         self._advance()
 
     def _check_recorder(self) -> None:
         """Timer (lockstep): pace to a recorder while one publishes its progress; give up
         pacing (and say so) if it stops progressing for RECORDER_STALL_S."""
+        assert self.lockstep is not None
+        pacing = self.lockstep.pacing
         paced = self._progress_sub.get_publisher_count() > 0
         resume = False
-        if paced != self._recorder_paced:
-            self._recorder_paced = paced
-            self._recorder_waiting_since = None
+        if pacing.matched(paced):
             resume = not paced
             self.get_logger().info("lockstep: paced by the recorder's progress" if paced
                                    else "lockstep: no recorder progress, not paced")
-        since = self._recorder_waiting_since
-        if since is not None and not self._recorder_stalled \
-                and time.monotonic() - since > RECORDER_STALL_S:
-            self._recorder_stalled = resume = True
+        if pacing.check_stall():
+            resume = True
             self.get_logger().warning(
                 f"lockstep: the recorder made no progress for {RECORDER_STALL_S:g} s; "
                 "continuing unpaced (it may lose messages)")
-        assert self.lockstep is not None
-        self.lockstep.paced = self._recorder_paced and not self._recorder_stalled
         if resume:
             self._advance()
 
@@ -600,7 +588,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         if self._lockstep_t0 is not None and self.samples_done:
             out["lockstep_steps_per_s"] = (self.samples_done
                                            / (time.monotonic() - self._lockstep_t0))
-            out["lockstep_recorder_wait_s"] = self._recorder_wait_s
+            assert self.lockstep is not None
+            out["lockstep_recorder_wait_s"] = self.lockstep.pacing.wait_s
         out["watchdog_trips"] = float(self.hold.trips)
         out["ground_on_time"] = self.ground_on_time / max(self.samples_done, 1)
         return out

@@ -22,6 +22,7 @@ from hydro_iso.core.pairing import (
     LockstepController,
     LockstepPlant,
     PlantStepper,
+    RecorderPacing,
     StampedGround,
     Started,
     Stepped,
@@ -112,7 +113,8 @@ def test_lockstep_plant_waits_for_ground_command_and_recorder() -> None:
     plant.command(0, 1e-3)
     step = plant.advance()
     assert isinstance(step, Stepped) and step.k == 1 and step.current_a == 1e-3
-    plant.paced = True  # the recorder has written nothing: sample 3 is 4 periods ahead of -1
+    assert plant.pacing.matched(True)  # the recorder has written nothing: sample 3 is 4
+    # periods ahead of its -1
     plant.ground(3 * MS, g)
     assert plant.advance() == "recorder"
     plant.recorded(MS)  # now 2 periods ahead: within the window
@@ -122,6 +124,30 @@ def test_lockstep_plant_waits_for_ground_command_and_recorder() -> None:
     rest = LockstepPlant(make_plant("linear", s.plant, 1e-3), RATE_HZ, ground_input=False)
     rest.ground(0, g)  # ignored
     assert isinstance(rest.advance(), Started) and rest.stepper.ground == GROUND_AT_REST
+
+
+def test_recorder_pacing_counts_the_wait_and_gives_up_on_a_stalled_recorder() -> None:
+    now = [0.0]
+    pacing = RecorderPacing(stall_s=5.0, clock=lambda: now[0])
+    s = load_settings()
+    plant = LockstepPlant(make_plant("linear", s.plant, 1e-3), RATE_HZ, ground_input=False,
+                          window_steps=1, pacing=pacing)
+    assert isinstance(plant.advance(), Started)
+    assert not pacing.matched(False) and pacing.matched(True) and pacing.active
+    assert plant.advance() == "recorder"  # sample 1 is 2 periods ahead of the recorder's -1
+    now[0] = 2.0
+    assert plant.advance() == "recorder" and not pacing.check_stall()
+    plant.recorded(0)
+    assert pacing.wait_s == 2.0 and isinstance(plant.advance(), Stepped)
+    assert plant.advance() == "recorder"  # sample 2 waits for the /clock of sample 1
+    now[0] = 7.0
+    assert not pacing.check_stall()  # 5 s exactly: not yet
+    now[0] = 7.5
+    assert pacing.check_stall() and not pacing.check_stall()  # once
+    assert not pacing.active
+    plant.command(0, 1e-3)
+    step = plant.advance()  # unpaced for good: the run goes on
+    assert isinstance(step, Stepped) and step.current_a == 1e-3
 
 
 def test_lockstep_controller_answers_in_stamp_order_once() -> None:
