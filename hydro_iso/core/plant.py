@@ -84,6 +84,9 @@ class NonlinearState(NamedTuple):
 
 
 PlantState = LinearState | NonlinearState
+# the steps build their state with tuple.__new__: the NamedTuple's own __new__ would add ~0.3 us
+# per step (a fifth of the linear step)
+_new_state = tuple.__new__
 
 
 class Plant(Protocol):
@@ -220,7 +223,7 @@ class LinearPlant:
         out = [r[0] * x0 + r[1] * x1 + r[2] * x2 + r[3] * x3 + r[4] * x4 + r[5] * current_a
                + r[6] * g0 + r[7] * g1 + r[8] * g2 + r[9] * g3
                for r in self._rows]  # type: ignore[attr-defined]
-        return LinearState._make((*out, g2, g3))
+        return _new_state(LinearState, (*out, g2, g3))
 
     def output(self, state: LinearState) -> PlantOutput:
         _, _, pl, xm, vm, xg, vg = state
@@ -398,7 +401,7 @@ class NonlinearPlant:
                 xm = xg1 + stop
                 if (vm - vg1) * stop > 0.0:
                     vm = vg1
-        return NonlinearState(s, sd, pa, pb, xm, vm, ground1.x_m, ground1.v_m_s)
+        return _new_state(NonlinearState, (s, sd, pa, pb, xm, vm, ground1.x_m, ground1.v_m_s))
 
     def output(self, state: NonlinearState) -> PlantOutput:
         _, _, pa, pb, xm, vm, xg, vg = state
