@@ -11,7 +11,8 @@ ROS (stamps and values in, decisions out).
   of the newest /clock the recorder has written.  The sequence of
   :func:`hydro_iso.core.loop.simulate`, sample for sample.
 * :class:`LockstepController` (controller, lockstep): feedback samples are answered strictly in
-  stamp order, each once its ground sample (same stamp) is there.
+  stamp order, each once its ground sample (same stamp) is there, and, with a machine
+  accelerometer, its machine sample too.
 """
 
 from __future__ import annotations
@@ -224,15 +225,23 @@ class LockstepPlant:
 
 class LockstepController:
     """The controller's lockstep order: feedback samples in stamp order, each with the ground
-    sample of its stamp.  A feedback sample not after the newest answered one is dropped."""
+    sample of its stamp (and with ``machine``, the machine accelerometer's sample of its stamp).
+    A feedback sample not after the newest answered one is dropped."""
 
-    def __init__(self) -> None:
+    def __init__(self, machine: bool = False) -> None:
         self._ground: dict[int, float] = {}
         self._feedback: dict[int, float] = {}
+        self._machine: dict[int, float] | None = {} if machine else None
         self.answered_ns: int | None = None
 
     def ground(self, stamp_ns: int, accel_m_s2: float) -> None:
         self._ground[stamp_ns] = accel_m_s2
+
+    def machine(self, stamp_ns: int, accel_m_s2: float) -> None:
+        """The machine acceleration measured at the feedback sample ``stamp_ns`` (ignored
+        without ``machine``)."""
+        if self._machine is not None:
+            self._machine[stamp_ns] = accel_m_s2
 
     def feedback(self, stamp_ns: int, stroke_m: float) -> bool:
         """False: dropped (not after the newest answered sample)."""
@@ -241,16 +250,20 @@ class LockstepController:
         self._feedback[stamp_ns] = stroke_m
         return True
 
-    def ready(self) -> Iterator[tuple[int, float, float]]:
-        """(stamp, ground acceleration, stroke) of each feedback sample that can be answered
-        now, in stamp order; ground samples older than an answered one are dropped."""
+    def ready(self) -> Iterator[tuple[int, float, float, float | None]]:
+        """(stamp, ground acceleration, stroke, machine acceleration or None without
+        ``machine``) of each feedback sample that can be answered now, in stamp order; older
+        ground and machine samples than an answered one are dropped."""
+        machine = self._machine
         while self._feedback:
             stamp = min(self._feedback)
-            accel = self._ground.pop(stamp, None)
-            if accel is None:
+            if stamp not in self._ground or (machine is not None and stamp not in machine):
                 return
+            accel = self._ground.pop(stamp)
+            macc = None if machine is None else machine.pop(stamp)
             stroke = self._feedback.pop(stamp)
             self.answered_ns = stamp
-            for old in [s for s in self._ground if s < stamp]:
-                del self._ground[old]
-            yield stamp, accel, stroke
+            for buf in (self._ground, machine or {}):
+                for old in [s for s in buf if s < stamp]:
+                    del buf[old]
+            yield stamp, accel, stroke, macc

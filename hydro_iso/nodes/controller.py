@@ -240,7 +240,7 @@ class Controller(InputGuard, SchemaNode):
     def _drain(self) -> None:
         """Lockstep: process pending feedback samples in stamp order while their ground
         sample is there (the calls of the offline loop, in its order)."""
-        for stamp, accel, stroke in self.lockstep.ready():
+        for stamp, accel, stroke, _ in self.lockstep.ready():
             t0 = time.perf_counter_ns()
             self.core.ground(stamp, accel)
             current = self.core.feedback(stamp, stroke, stamp)

@@ -73,7 +73,7 @@ def test_lockstep_units_in_any_arrival_order_give_the_offline_loop(seed: int) ->
                 feed.ground(stamp, value)
             else:
                 assert feed.feedback(stamp, value)
-            for st, a, y in feed.ready():
+            for st, a, y, _ in feed.ready():
                 core.ground(st, a)
                 current = core.feedback(st, y, st)
                 assert current is not None
@@ -157,12 +157,23 @@ def test_lockstep_controller_answers_in_stamp_order_once() -> None:
     assert list(feed.ready()) == []  # sample 1 first, its ground is not there
     feed.ground(0, 0.0)  # never needed: dropped once a later sample is answered
     feed.ground(MS, 10.0)
-    assert list(feed.ready()) == [(MS, 10.0, 1.0), (2 * MS, 20.0, 2.0)]
+    assert list(feed.ready()) == [(MS, 10.0, 1.0, None), (2 * MS, 20.0, 2.0, None)]
     assert not feed.feedback(2 * MS, 2.0) and not feed.feedback(MS, 1.0)  # answered already
     assert feed.feedback(3 * MS, 3.0)
     feed.ground(3 * MS, 30.0)
-    assert list(feed.ready()) == [(3 * MS, 30.0, 3.0)]
+    assert list(feed.ready()) == [(3 * MS, 30.0, 3.0, None)]
     assert feed._ground == {}  # no ground sample left behind
+    # with a machine accelerometer: each answer also waits for the machine sample
+    damped = LockstepController(machine=True)
+    assert damped.feedback(MS, 1.0) and damped.feedback(2 * MS, 2.0)
+    damped.ground(MS, 10.0)
+    damped.ground(2 * MS, 20.0)
+    damped.machine(0, -1.0)
+    damped.machine(2 * MS, -20.0)
+    assert list(damped.ready()) == []  # sample 1's machine sample is missing
+    damped.machine(MS, -10.0)
+    assert list(damped.ready()) == [(MS, 10.0, 1.0, -10.0), (2 * MS, 20.0, 2.0, -20.0)]
+    assert damped._machine == {}  # the stale one at 0 went too
 
 
 def test_stamped_ground_takes_the_newest_at_or_before() -> None:
