@@ -23,6 +23,8 @@ from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields, replace
 from typing import Any, TypeVar
 
+from hydro_iso.core.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
+
 
 class ParameterError(ValueError):
     """A parameter value is invalid; the message names the parameter, value and allowed range."""
@@ -388,14 +390,14 @@ class PlantNodeParams(Validated):
     log_file: str = p("", "", "write the per-sample log (.npz) here at exit ('' = none)")
     keep_log: bool = p(False, "", "keep the per-sample log in memory (implied by log_file; "
                        "off for long runs: memory grows ~0.6 kB per sample)")
-    watchdog_timeout_s: float = p(0.1, "s", "watchdog: a held valve command older than this "
-                                  "is taken for a dead controller and the current ramps to 0 A "
-                                  "(a held current only offsets the stroke by <= 13 um, so this "
-                                  "need only exceed the scheduler's worst gaps)", 0.0, 3600.0,
-                                  lo_open=True)
-    watchdog_ramp_s: float = p(0.05, "s", "watchdog: time to ramp full-scale current to 0 A "
-                               "(>> the 7 ms period of the machine mode: no transient)",
-                               0.0, 100.0, lo_open=True)
+    watchdog_timeout_s: float = p(WATCHDOG_TIMEOUT_S, "s", "watchdog: a held valve command "
+                                  "older than this is taken for a dead controller and the "
+                                  "current ramps to 0 A (a held current only offsets the stroke "
+                                  "by <= 13 um, so this need only exceed the scheduler's worst "
+                                  "gaps)", 0.0, 3600.0, lo_open=True)
+    watchdog_ramp_s: float = p(WATCHDOG_RAMP_S, "s", "watchdog: time to ramp full-scale "
+                               "current to 0 A (>> the 7 ms period of the machine mode: no "
+                               "transient)", 0.0, 100.0, lo_open=True)
     start_timeout_s: float = p(3.0, "s", "realtime: start without a /valve/commands publisher "
                                "after this long", 0.0, 1e6)
     min_subscribers: int = p(-1, "1", "matched /joint_states subscriptions to wait for before "

@@ -278,8 +278,8 @@ def test_an_integer_parameter_refuses_a_double_live_as_rclpy_does(
 def test_schema_defaults_are_the_code_defaults() -> None:
     """The defaults the node code still names elsewhere agree with the schema."""
     from hydro_iso.core.command import Supervision
+    from hydro_iso.core.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
     from hydro_iso.nodes.spin import ROLE_RT_PRIORITY
-    from hydro_iso.nodes.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
 
     plant = node_specs("plant")
     assert plant["watchdog_timeout_s"][1] == WATCHDOG_TIMEOUT_S
