@@ -26,6 +26,10 @@ plant:
     duration_s: 3.0
     steady_start_s: 1.5
     substeps: 2.0
+    machine_accel_sensitivity: 1.0
+    machine_accel_noise_m_s2: 0.0
+    machine_accel_bandwidth_hz: 0.0
+    machine_accel_seed: 2.0
 controller:
   ros__parameters:
     kp: 0.364
@@ -40,6 +44,9 @@ controller:
     output_limit_v: 10.0
     control_rate_hz: 1000.0
     pinned_limit_s: 0.5
+    damping_gain_v_per_m_s2: 0.0
+    damping_hz: 150.0
+    damping_ratio: 0.7
     accel_sensitivity: 1.0
     accel_noise_m_s2: 0.0
     accel_bandwidth_hz: 0.0

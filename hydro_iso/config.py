@@ -25,6 +25,7 @@ from typing import Any, Final, TypeVar
 
 import yaml
 
+from hydro_iso.core.damping import MachineAccelParams
 from hydro_iso.core.ground import GroundMotion, GroundSpecError, from_dict
 from hydro_iso.core.params import (
     ControllerParams,
@@ -39,7 +40,7 @@ from hydro_iso.core.params import (
 T = TypeVar("T")
 
 NODE_SECTIONS: dict[str, tuple[type, ...]] = {
-    "plant": (PlantParams, LoopParams),
+    "plant": (PlantParams, LoopParams, MachineAccelParams),
     "controller": (ControllerParams, SensorParams),
     "ground_emulator": (SensorParams,),
 }

@@ -9,8 +9,8 @@ from typing import Any
 
 from hydro_iso.cli.common import USER_ERRORS, fail, print_json, table
 
-HELP = ("design PI + notch + feedforward for the worst case over an uncertainty set "
-        "(min|1+L| at every corner), write a controller file")
+HELP = ("design PI + notch + feedforward (and optionally active damping) for the worst case "
+        "over an uncertainty set (min|1+L| at every corner), write a controller file")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,6 +32,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="min |1+L| required at every design point (default 0.5)")
     parser.add_argument("--interior", type=int, default=20, metavar="N",
                         help="seeded interior design points besides the 3^4 corners (default 20)")
+    parser.add_argument("--active-damping", action="store_true",
+                        help="also design band-limited machine-acceleration feedback "
+                             "(/machine/imu) for the peak and amplification targets")
+    parser.add_argument("--peak", type=float, default=6.0, metavar="T",
+                        help="with --active-damping: worst-case peak |T| target (default 6)")
+    parser.add_argument("--max-amplification", type=float, default=1.5, metavar="X",
+                        help="with --active-damping: worst-case |T| / |T passive| target over "
+                             "50-150 Hz (default 1.5)")
     parser.add_argument("--seed", type=int, default=1, help="sampling and search seed")
     parser.add_argument("--out", type=Path, default=None, metavar="YAML",
                         help="write the controller file (ros__parameters layout)")
@@ -48,7 +56,7 @@ def controller_yaml(ctrl: Any, header: list[str]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from hydro_iso.config import load_controller, load_settings
-    from hydro_iso.core.tune import TuneError, parse_uncertainty, tune
+    from hydro_iso.core.tune import DampingTargets, TuneError, parse_uncertainty, tune
 
     try:
         s = load_settings(args.plant_params)
@@ -63,7 +71,9 @@ def run(args: argparse.Namespace) -> int:
         res = tune(s.plant, s.sensor, start, rate_hz=rate, target_hz=args.freqs,
                    target_pct=targets, uncertainty=parse_uncertainty(args.uncertainty),
                    min_return_difference=args.min_return_difference,
-                   n_interior=args.interior, seed=args.seed)
+                   n_interior=args.interior, seed=args.seed,
+                   damping=(DampingTargets(args.peak, args.max_amplification)
+                            if args.active_damping else None))
     except (TuneError, *USER_ERRORS) as err:
         return fail("tune", err)
     d = res.design
@@ -78,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
             "isolation " + ", ".join(f"{k} Hz {v:.1f} %" for k, v in d.worst_iso_pct.items())
             + "; nominal " + ", ".join(f"{k} Hz {v:.1f} %" for k, v in d.nominal_iso_pct.items())
             + ".",
+            f"Peak |T|: worst {d.worst_peak:.2f}, nominal {d.nominal_peak:.2f}; worst "
+            f"|T|/|T passive| in 50-150 Hz {d.worst_amplification:.2f}"
+            + ("; active damping needs /machine/imu." if d.ctrl.damping_gain_v_per_m_s2 else "."),
             f"Verdict: {res.verdict}.",
         ]
         try:
@@ -94,22 +107,32 @@ def run(args: argparse.Namespace) -> int:
     print(f"({res.design_points} design points, checked on {res.check['samples']} fresh "
           f"samples: all stable {res.check['all_stable']}, min|1+L| "
           f"{res.check['worst_rd']:.3f}; {res.seconds:.1f} s, CPU {res.cpu_seconds:.1f} s)\n")
+    peak_t = f"<= {args.peak:g}" if args.active_damping else ""
+    amp_t = f"<= {args.max_amplification:g}" if args.active_damping else ""
     rows: list[tuple[object, ...]] = [
-        ("target", *[f"{res.targets_pct[k]:g} %" for k in keys], "", "")]
+        ("target", *[f"{res.targets_pct[k]:g} %" for k in keys], "", "", peak_t, amp_t)]
     rows.append(("start controller (worst)", *[res.baseline["worst_iso_pct"][k] for k in keys],
-                 res.baseline["worst_rd"], res.baseline["stable_everywhere"]))
+                 res.baseline["worst_rd"], res.baseline["stable_everywhere"],
+                 res.baseline["worst_peak"], res.baseline["worst_amplification"]))
     rows.append(("start controller (nominal)",
-                 *[res.baseline["nominal_iso_pct"][k] for k in keys], "", ""))
+                 *[res.baseline["nominal_iso_pct"][k] for k in keys], "", "", "", ""))
+    if res.undamped:
+        u = res.undamped
+        rows.append(("PI without damping (worst)", *[u["worst_iso_pct"][k] for k in keys],
+                     u["worst_rd"], "", u["worst_peak"], u["worst_amplification"]))
     rows.append(("design (worst)", *[d.worst_iso_pct[k] for k in keys], d.worst_rd,
-                 d.feasible))
-    rows.append(("design (nominal)", *[d.nominal_iso_pct[k] for k in keys], "", ""))
-    print(table(rows, ("isolation %", *[f"{k} Hz" for k in keys], "min|1+L|", "stable+margin")))
+                 d.feasible, d.worst_peak, d.worst_amplification))
+    rows.append(("design (nominal)", *[d.nominal_iso_pct[k] for k in keys], "", "",
+                 d.nominal_peak, ""))
+    print(table(rows, ("isolation %", *[f"{k} Hz" for k in keys], "min|1+L|", "stable+margin",
+                       "peak |T|", "ampl. 50-150 Hz")))
     print("\ntrade-off (worst-case isolation against the required margin):")
     print(table([(t["min_return_difference"], t["feasible"], t["worst_rd"],
-                  *[t["worst_iso_pct"][k] for k in keys], *[t["nominal_iso_pct"][k] for k in keys])
+                  *[t["worst_iso_pct"][k] for k in keys], *[t["nominal_iso_pct"][k] for k in keys],
+                  t["worst_peak"], t["worst_amplification"])
                  for t in res.tradeoff],
                 ("min|1+L| >=", "met", "got", *[f"worst {k} Hz" for k in keys],
-                 *[f"nominal {k} Hz" for k in keys])))
+                 *[f"nominal {k} Hz" for k in keys], "worst peak", "worst ampl.")))
     print("\ncontroller:")
     print(table([(k, v) for k, v in asdict(d.ctrl).items()], ("parameter", "value")))
     if args.out is not None:

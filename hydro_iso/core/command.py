@@ -51,6 +51,8 @@ import math
 from dataclasses import dataclass, field
 
 from hydro_iso.core.control import PID
+from hydro_iso.core.damping import MachineDamping
+from hydro_iso.core.damping import enabled as damping_enabled
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 
 #: depth of the realtime sample queues (= hydro_iso.nodes.qos.SAMPLE_DEPTH; a test keeps them
@@ -450,6 +452,9 @@ class SupervisedController:
         self.events: list[tuple[str, str]] = []
         self.path = CommandPath(sensor, plant, period_s, self.sup, self.counts, self.events)
         self.pid = PID(ctrl, period_s) if ctrl is not None else None
+        # active damping (core.damping): fed by feedback(..., machine_accel_m_s2)
+        self.damping = (MachineDamping(ctrl, period_s)
+                        if ctrl is not None and damping_enabled(ctrl) else None)
         self.feedback_sup = FeedbackSupervisor(self.period_ns, self.sup.feedback_timeout_periods)
         self.pinned_limit_s = ctrl.pinned_limit_s if ctrl is not None else math.inf
         if ctrl is not None and ctrl.feedforward_gain > 0.0:
@@ -467,6 +472,8 @@ class SupervisedController:
         if self.pid is not None:
             self.pid.set_params(ctrl)
             self.pinned_limit_s = ctrl.pinned_limit_s
+        if self.damping is not None:
+            self.damping.set_params(ctrl)
 
     def ground(self, stamp_ns: int, accel_m_s2: float) -> str:
         """A ground sample [ns, m/s^2]; returns why it was dropped ('' = accepted)."""
@@ -486,9 +493,12 @@ class SupervisedController:
             return True
         return False
 
-    def feedback(self, stamp_ns: int, stroke_m: float, now_ns: int) -> float | None:
+    def feedback(self, stamp_ns: int, stroke_m: float, now_ns: int,
+                 machine_accel_m_s2: float | None = None) -> float | None:
         """The valve current [A] answering the feedback sample ``stamp_ns`` (None: too old to
-        answer: the next fresh sample re-initialises)."""
+        answer: the next fresh sample re-initialises).  With active damping,
+        ``machine_accel_m_s2`` is the machine acceleration of the same sample (None: none
+        there, the damping adds nothing this sample)."""
         fs = self.feedback_sup
         if now_ns - stamp_ns > fs.timeout_ns:
             self.counts.stale_feedback += 1
@@ -508,6 +518,10 @@ class SupervisedController:
         else:
             self.output_v = pid.update(self.command_v, self.feedback_v)
             self.saturated = pid.saturated
+            if self.damping is not None and machine_accel_m_s2 is not None:
+                lim = pid.params.output_limit_v
+                self.output_v = min(max(self.output_v - self.damping.update(machine_accel_m_s2),
+                                        -lim), lim)
             # (not while a restart's residual still fades: one restart at a time)
             self._pinned = self._pinned + 1 if self.saturated and path.fade.value == 0.0 else 0
             if self._pinned * self.period_ns * 1e-9 > self.pinned_limit_s:
@@ -522,6 +536,8 @@ class SupervisedController:
         valve is at its safe state by now; a restarted plant or driver is not slammed)."""
         if self.pid is not None:
             self.pid.reset()
+        if self.damping is not None:
+            self.damping.reset()
         self.path.ramp_in()
         self._pinned = 0
         self.counts.reinitialisations += 1

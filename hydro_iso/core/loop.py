@@ -26,6 +26,8 @@ from hydro_iso.core.command import (
     sample_stamp_ns,
 )
 from hydro_iso.core.control import PID, Accelerometer
+from hydro_iso.core.damping import MachineAccelParams, machine_accel
+from hydro_iso.core.damping import enabled as damping_enabled
 from hydro_iso.core.ground import GroundMotion
 from hydro_iso.core.injection import Fault, FaultPlan
 from hydro_iso.core.params import (
@@ -80,12 +82,14 @@ class ControllerStep:
     def output_v(self) -> float:
         return self.core.output_v
 
-    def update(self, measured_accel_m_s2: float, stroke_m: float) -> float:
-        """Returns the valve current [A] to apply from the next sample on."""
+    def update(self, measured_accel_m_s2: float, stroke_m: float,
+               machine_accel_m_s2: float | None = None) -> float:
+        """Returns the valve current [A] to apply from the next sample on (the measured machine
+        acceleration is used with active damping)."""
         stamp = sample_stamp_ns(self.k, self.rate_hz)
         self.k += 1
         self.core.ground(stamp, measured_accel_m_s2)
-        current = self.core.feedback(stamp, stroke_m, stamp)
+        current = self.core.feedback(stamp, stroke_m, stamp, machine_accel_m_s2)
         return 0.0 if current is None else current
 
 
@@ -124,13 +128,16 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
              ctrl: ControllerParams | None, sensor: SensorParams,
              plant_kind: PlantKind = "linear", substeps: int = 2,
              faults: tuple[Fault, ...] | list[Fault] = (),
-             supervision: Supervision | None = None) -> SimResult:
+             supervision: Supervision | None = None,
+             machine_sensor: SensorParams | None = None) -> SimResult:
     """Run the closed loop offline (``ctrl=None``: passive mount, zero valve current).
 
     Sample k is stamped k / rate; the controller is a :class:`SupervisedController` fed as the
     lockstep nodes feed it (ground sample k, then feedback sample k).  ``faults``
     (:mod:`hydro_iso.core.injection`) change which samples reach it, when, and which
-    processes run."""
+    processes run.  With active damping (``ctrl.damping_gain_v_per_m_s2``) the controller
+    also gets the machine acceleration through ``machine_sensor`` (default: the plant node's
+    default machine accelerometer, ideal)."""
     check_rate(rate_hz, plant_params)
     dt = 1.0 / rate_hz
     # offline, the ground is sampled at the loop rate
@@ -140,6 +147,9 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
     gx, gv, ga = ground.evaluate(t)
     plant = make_plant(plant_kind, plant_params, dt, substeps)
     accel = Accelerometer(sensor, dt)
+    damped = damping_enabled(ctrl)
+    maccel = Accelerometer(machine_sensor or MachineAccelParams().sensor(), dt)
+    macc: dict[int, float] = {}  # feedback stamp -> measured machine acceleration
     plan = FaultPlan(faults, rate_hz)
 
     def new_controller() -> SupervisedController:
@@ -164,7 +174,9 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
             applied_a = latest_a
             out = plant.output(state)
             ctl.ground(stamp, accel.update(g_now.a_m_s2))
-            answer = ctl.feedback(stamp, out.stroke_m, stamp)
+            answer = ctl.feedback(stamp, out.stroke_m, stamp,
+                                  maccel.update(machine_accel(plant_params, out))
+                                  if damped else None)
             if answer is not None:
                 latest_a = answer
             append((ctl.command_v, ctl.feedback_v, ctl.output_v, applied_a, out.stroke_m,
@@ -190,6 +202,8 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
             g_in.setdefault(d, []).append((stamp, value))
         ground_now = g_in.pop(k, [])
         feedback_now = [(stamp, out.stroke_m)] if plant_up else []
+        if damped and plant_up:
+            macc[stamp] = maccel.update(machine_accel(plant_params, out))
         if k in plan.controller_starts:
             ctl = new_controller()
             held_g, held_f = [], []
@@ -205,7 +219,7 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
                 held_g, held_f = [], []
             if len(ground_now) == 1 and len(feedback_now) == 1:
                 ctl.ground(*ground_now[0])
-                answer = ctl.feedback(*feedback_now[0], stamp)
+                answer = ctl.feedback(*feedback_now[0], stamp, macc.pop(feedback_now[0][0], None))
                 if answer is not None:
                     latest_a = answer
             else:  # in stamp order, a ground sample before the feedback of its stamp
@@ -215,7 +229,7 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
                     if kind == 0:
                         ctl.ground(s, v)
                     else:
-                        answer = ctl.feedback(s, v, stamp)
+                        answer = ctl.feedback(s, v, stamp, macc.pop(s, None))
                         if answer is not None:
                             latest_a = answer
             ctl.check(stamp)

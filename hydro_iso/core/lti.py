@@ -16,6 +16,8 @@ import numpy as np
 import scipy.signal
 
 from hydro_iso.core.control import Accelerometer, CommandGenerator, controller_tf, eval_poly
+from hydro_iso.core.damping import damping_tf
+from hydro_iso.core.damping import enabled as damping_enabled
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 from hydro_iso.core.plant import LinearPlant, continuous_matrices
 
@@ -65,6 +67,17 @@ class PlantResponse:
     rate_hz: float
     stroke_per_ground: FloatArray  # complex, valve current zero
     stroke_per_current_m_per_a: FloatArray  # complex, current zero-order held
+    # absolute machine acceleration at the sample instants (the machine accelerometer's input)
+    accel_per_ground_per_s2: FloatArray  # complex [m/s^2 per m], valve current zero
+    accel_per_current_m_s2_per_a: FloatArray  # complex, current zero-order held
+
+
+def accel_row(prm: PlantParams) -> FloatArray:
+    """Machine acceleration (ground at rest) as a row on the linear plant's state
+    (Q, Q', P_L, x_m, v_m): Newton on the machine, as
+    :func:`~hydro_iso.core.damping.machine_accel`."""
+    m, c, kl = prm.mass_kg, prm.total_damping_n_s_per_m, prm.load_stiffness_n_per_m
+    return np.array([0.0, 0.0, prm.piston_area_m2 / m, -kl / m, -c / m])
 
 
 def plant_response(prm: PlantParams, rate_hz: float, freq_hz: FloatArray) -> PlantResponse:
@@ -80,7 +93,11 @@ def plant_response(prm: PlantParams, rate_hz: float, freq_hz: FloatArray) -> Pla
     ground_in = np.stack([np.ones_like(z), 1j * w, z, 1j * w * z], axis=1) @ H.T
     yg = np.einsum("kj,kj->k", res[:, 3, :], ground_in) - 1.0  # stroke = x_m - x_g per x_g
     yi = res[:, 3, :] @ g_hold  # stroke per ampere held
-    return PlantResponse(f, rate_hz, yg, yi)
+    ca = accel_row(prm)
+    ag = (np.einsum("j,kjl,kl->k", ca, res, ground_in)
+          + (prm.load_stiffness_n_per_m + prm.total_damping_n_s_per_m * 1j * w) / prm.mass_kg)
+    ai = np.einsum("j,kjl,l->k", ca, res, g_hold)
+    return PlantResponse(f, rate_hz, yg, yi, ag, ai)
 
 
 def sensor_chain(prm: PlantParams, sensor: SensorParams, rate_hz: float,
@@ -107,11 +124,15 @@ def loop_from_plant(prm: PlantParams, pr: PlantResponse, ctrl: ControllerParams,
     (eb, ea), (fb, fa) = controller_tf(ctrl, dt)
     ce = eval_poly(eb, zinv) / eval_poly(ea, zinv)
     cff = eval_poly(fb, zinv) / eval_poly(fa, zinv)
+    db, da = damping_tf(ctrl, dt)
+    dmp = eval_poly(db, zinv) / eval_poly(da, zinv)  # u_v -= D a_machine (0 when off)
     drv = prm.valve_driver_a_per_v * zinv  # one sample of computation delay
     yi, yg = pr.stroke_per_current_m_per_a, pr.stroke_per_ground
-    loop = yi * drv * ce * prm.transducer_v_per_m
-    y = (yg + yi * drv * (ce + cff) * uc) / (1.0 + loop)
-    return y + 1.0, loop
+    ai, ag = pr.accel_per_current_m_s2_per_a, pr.accel_per_ground_per_s2
+    # loop broken at the valve current (the one input; with damping two measurements)
+    loop = drv * (ce * prm.transducer_v_per_m * yi + dmp * ai)
+    current = drv * ((ce + cff) * uc - ce * prm.transducer_v_per_m * yg - dmp * ag) / (1.0 + loop)
+    return yg + yi * current + 1.0, loop
 
 
 def loop_response(prm: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams,
@@ -130,31 +151,51 @@ def closed_loop_poles(prm: PlantParams, ctrl: ControllerParams, rate_hz: float) 
     dt = 1.0 / rate_hz
     phi, g_hold, _ = LinearPlant(prm, dt).matrices
     (eb, ea), _ = controller_tf(ctrl, dt)
+    damping = (accel_row(prm), *damping_tf(ctrl, dt)) if damping_enabled(ctrl) else None
     return poles_from_matrices(phi, g_hold, prm.transducer_v_per_m, prm.valve_driver_a_per_v,
-                               eb, ea)
+                               eb, ea, damping)
+
+
+def _ss(b: FloatArray, a: FloatArray) -> tuple[FloatArray, ...]:
+    m = max(len(b), len(a))
+    out: tuple[FloatArray, ...] = scipy.signal.tf2ss(np.pad(b, (0, m - len(b))),
+                                                     np.pad(a, (0, m - len(a))))
+    return out
 
 
 def poles_from_matrices(phi: FloatArray, g_hold: FloatArray, ktp: float, drv: float,
-                        eb: FloatArray, ea: FloatArray) -> np.ndarray:
+                        eb: FloatArray, ea: FloatArray,
+                        damping: tuple[FloatArray, FloatArray, FloatArray] | None = None
+                        ) -> np.ndarray:
     """Closed-loop poles from the sampled plant (Phi, g_hold) and the error-path controller
-    polynomials (z^-1); ``phi`` and ``g_hold`` may be stacked (P, n, n) and (P, n)."""
-    m = max(len(eb), len(ea))
-    num = np.pad(eb, (0, m - len(eb)))
-    den = np.pad(ea, (0, m - len(ea)))
-    ac, bc, cc, dc = scipy.signal.tf2ss(num, den)
+    polynomials (z^-1); ``phi`` and ``g_hold`` may be stacked (P, n, n) and (P, n).
+    ``damping``: (acceleration row on the plant state, (n,) or (P, n); D's z^-1 numerator and
+    denominator), the machine-acceleration feedback u_v -= D a."""
+    ac, bc, cc, dc = _ss(eb, ea)
     stacked = phi.ndim == 3
     phis = phi if stacked else phi[None]
     gs = g_hold if stacked else g_hold[None]
     p_count, n = phis.shape[0], phis.shape[1]
     nc = ac.shape[0]
-    big = np.zeros((p_count, n + 1 + nc, n + 1 + nc))
+    nd = 0
+    if damping is not None:
+        ad, bd, cd, dd = _ss(damping[1], damping[2])
+        nd = ad.shape[0]
+        rows = np.broadcast_to(damping[0], (p_count, n))
+    big = np.zeros((p_count, n + 1 + nc + nd, n + 1 + nc + nd))
     big[:, :n, :n] = phis
     big[:, :n, n] = gs * drv
     # stroke (ground = 0) is state 3
     big[:, n, 3] = -float(dc.ravel()[0]) * ktp
-    big[:, n, n + 1:] = cc.ravel()
-    big[:, n + 1:, 3] = -ktp * bc.ravel()
-    big[:, n + 1:, n + 1:] = ac
+    big[:, n, n + 1:n + 1 + nc] = cc.ravel()
+    big[:, n + 1:n + 1 + nc, 3] = -ktp * bc.ravel()
+    big[:, n + 1:n + 1 + nc, n + 1:n + 1 + nc] = ac
+    if damping is not None:
+        j = n + 1 + nc
+        big[:, n, :n] -= float(dd.ravel()[0]) * rows
+        big[:, n, j:] = -cd.ravel()
+        big[:, j:, :n] = bd.ravel()[None, :, None] * rows[:, None, :]
+        big[:, j:, j:] = ad
     poles = np.linalg.eigvals(big)
     return poles if stacked else poles[0]
 

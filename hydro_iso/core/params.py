@@ -231,9 +231,22 @@ class ControllerParams(Validated):
                               "of the command generator (a motion beyond the valve's reach "
                               "saturates it for up to half of each period: 0.1 s at 5 Hz)",
                               0.0, 1e3, lo_open=True)
+    # active damping (hydro_iso.core.damping): band-limited machine-acceleration feedback
+    damping_gain_v_per_m_s2: float = p(0.0, "V/(m/s^2)", "active damping: u_v -= gain * "
+                                       "bandpass(machine acceleration from /machine/imu) "
+                                       "(0 = off, no /machine/imu needed)", -1e3, 1e3)
+    damping_hz: float = p(150.0, "Hz", "active damping: centre of the second-order band-pass "
+                          "on the machine acceleration", 0.0, 1e5, lo_open=True)
+    damping_ratio: float = p(0.7, "1", "active damping: damping ratio of the band-pass (its "
+                             "-3 dB width is 2 x ratio x centre)", 0.01, 100.0)
 
     def check_consistency(self) -> None:
         nyquist = 0.5 * self.control_rate_hz
+        if self.damping_gain_v_per_m_s2 != 0.0 and self.damping_hz >= nyquist:
+            raise ParameterError(
+                f"damping_hz = {self.damping_hz:g} Hz must be below the Nyquist frequency "
+                f"{nyquist:g} Hz of control_rate_hz = {self.control_rate_hz:g} Hz"
+            )
         for name in ("derivative_filter_hz", "notch_hz"):
             value = getattr(self, name)
             if value >= nyquist:

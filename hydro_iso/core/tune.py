@@ -31,7 +31,9 @@ import numpy as np
 import scipy.optimize
 
 from hydro_iso.core.control import controller_tf, eval_poly
-from hydro_iso.core.lti import plant_response, poles_from_matrices, sensor_chain
+from hydro_iso.core.damping import damping_tf
+from hydro_iso.core.damping import enabled as damping_enabled
+from hydro_iso.core.lti import accel_row, plant_response, poles_from_matrices, sensor_chain
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams, with_changes
 from hydro_iso.core.plant import LinearPlant
 
@@ -107,25 +109,44 @@ class PlantSet:
     uc_t: FloatArray  # (K,) command per ground at the targets
     phi: FloatArray  # (P, n, n)
     g_hold: FloatArray  # (P, n)
+    # the grid for the peak and the amplification (and the machine acceleration for damping)
+    yg: FloatArray  # (P, F) stroke per ground
+    ai: FloatArray  # (P, F) machine acceleration per ampere
+    ag: FloatArray  # (P, F) machine acceleration per ground
+    ai_t: FloatArray  # (P, K)
+    ag_t: FloatArray  # (P, K)
+    uc: FloatArray  # (F,) command per ground
+    passive: FloatArray  # (P, F) |T| of the passive mount
+    accel_rows: FloatArray  # (P, n) machine acceleration on the plant state
 
     @staticmethod
     def build(nominal: PlantParams, sensor: SensorParams, factors: list[dict[str, float]],
               rate_hz: float, target_hz: Sequence[float], n_grid: int = 300) -> PlantSet:
         grid = np.geomspace(0.5, 0.49 * rate_hz, n_grid)
         tf = np.asarray(target_hz, dtype=float)
-        yi, ygt, yit, phis, gs = [], [], [], [], []
+        yi, ygt, yit, phis, gs, yg, ai, ag, ait, agt, rows = ([] for _ in range(11))
         for fac in factors:
             prm = perturbed(nominal, fac)
-            yi.append(plant_response(prm, rate_hz, grid).stroke_per_current_m_per_a)
+            pg = plant_response(prm, rate_hz, grid)
+            yi.append(pg.stroke_per_current_m_per_a)
+            yg.append(pg.stroke_per_ground)
+            ai.append(pg.accel_per_current_m_s2_per_a)
+            ag.append(pg.accel_per_ground_per_s2)
             pt = plant_response(prm, rate_hz, tf)
             ygt.append(pt.stroke_per_ground)
             yit.append(pt.stroke_per_current_m_per_a)
+            ait.append(pt.accel_per_current_m_s2_per_a)
+            agt.append(pt.accel_per_ground_per_s2)
             phi, g, _ = LinearPlant(prm, 1.0 / rate_hz).matrices
             phis.append(phi)
             gs.append(g)
+            rows.append(accel_row(prm))
+        yg_a = np.array(yg)
         return PlantSet(nominal, factors, rate_hz, grid, tf, np.array(yi), np.array(ygt),
                         np.array(yit), sensor_chain(nominal, sensor, rate_hz, tf),
-                        np.array(phis), np.array(gs))
+                        np.array(phis), np.array(gs), yg_a, np.array(ai), np.array(ag),
+                        np.array(ait), np.array(agt), sensor_chain(nominal, sensor, rate_hz, grid),
+                        np.abs(yg_a + 1.0), np.array(rows))
 
 
 @dataclass(frozen=True)
@@ -135,6 +156,8 @@ class SetFigures:
     stable: list[bool]
     min_return_difference: list[float]  # per plant
     abs_t: FloatArray  # (P, K) |T| at the target frequencies
+    peak: FloatArray | None = None  # (P,) max |T| over the grid
+    amplification: FloatArray | None = None  # (P,) max |T| / |T passive| over the band
 
     @property
     def all_stable(self) -> bool:
@@ -150,32 +173,59 @@ class SetFigures:
         return out
 
 
-def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True) -> SetFigures:
+#: band [Hz] over which the amplification (|T| / |T passive|) is bounded
+AMPLIFICATION_BAND_HZ = (50.0, 150.0)
+
+
+def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True,
+             grid_t: bool = False) -> SetFigures:
     """Stability (closed-loop poles; all True when ``poles`` is False), min |1+L| and |T| at the
-    targets of ``ctrl`` on every plant of the set."""
+    targets of ``ctrl`` on every plant of the set; with ``grid_t`` also the peak |T| over the
+    grid and the amplification over :data:`AMPLIFICATION_BAND_HZ`.  The loop is
+    :func:`~hydro_iso.core.lti.loop_from_plant`'s, damping included."""
     dt = 1.0 / ps.rate_hz
     (eb, ea), (fb, fa) = controller_tf(ctrl, dt)
+    db, da = damping_tf(ctrl, dt)
     prm = ps.nominal
     ktp, drv = prm.transducer_v_per_m, prm.valve_driver_a_per_v
 
-    def parts(f: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def parts(f: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         zinv = np.exp(-2j * math.pi * f * dt)
         ce = eval_poly(eb, zinv) / eval_poly(ea, zinv)
         cff = eval_poly(fb, zinv) / eval_poly(fa, zinv)
-        return drv * zinv * ce, drv * zinv * cff
+        dmp = eval_poly(db, zinv) / eval_poly(da, zinv)
+        return drv * zinv * ce, drv * zinv * cff, drv * zinv * dmp
 
-    dce, _ = parts(ps.grid_hz)
-    loop = ps.yi * (dce * ktp)[None, :]
+    def transmissibility(yg: FloatArray, yi: FloatArray, ag: FloatArray, ai: FloatArray,
+                         uc: FloatArray, f: FloatArray) -> tuple[FloatArray, FloatArray]:
+        dce, dff, ddm = (x[None, :] for x in parts(f))
+        loop = dce * ktp * yi + ddm * ai
+        current = ((dce + dff) * uc[None, :] - dce * ktp * yg - ddm * ag) / (1.0 + loop)
+        return yg + yi * current + 1.0, loop
+
+    damped = damping_enabled(ctrl)
+    peak = amp = None
+    if grid_t:
+        t_grid, loop = transmissibility(ps.yg, ps.yi, ps.ag, ps.ai, ps.uc, ps.grid_hz)
+        mag = np.abs(t_grid)
+        peak = mag.max(axis=1)
+        lo, hi = AMPLIFICATION_BAND_HZ
+        band = (ps.grid_hz >= lo) & (ps.grid_hz <= hi)
+        amp = (mag[:, band] / ps.passive[:, band]).max(axis=1)
+    else:
+        dce, _, ddm = parts(ps.grid_hz)
+        loop = ps.yi * (dce * ktp)[None, :]
+        if damped:
+            loop = loop + ps.ai * ddm[None, :]
     rd = np.abs(1.0 + loop).min(axis=1)
-    dce_t, dff_t = parts(ps.target_hz)
-    y = (ps.yg_t + ps.yi_t * (dce_t + dff_t)[None, :] * ps.uc_t[None, :]) / (
-        1.0 + ps.yi_t * (dce_t * ktp)[None, :])
+    y, _ = transmissibility(ps.yg_t, ps.yi_t, ps.ag_t, ps.ai_t, ps.uc_t, ps.target_hz)
     if poles:
-        z = poles_from_matrices(ps.phi, ps.g_hold, ktp, drv, eb, ea)
+        z = poles_from_matrices(ps.phi, ps.g_hold, ktp, drv, eb, ea,
+                                (ps.accel_rows, db, da) if damped else None)
         stable = (np.abs(z).max(axis=1) < 1.0 - 1e-9).tolist()
     else:
         stable = [True] * len(ps.factors)
-    return SetFigures(stable, rd.tolist(), np.abs(y + 1.0))
+    return SetFigures(stable, rd.tolist(), np.abs(y), peak, amp)
 
 
 # design variables: (name, lower, upper, log-scaled)
@@ -188,27 +238,49 @@ VARIABLES: tuple[tuple[str, float, float, bool], ...] = (
     ("feedforward_gain", 0.0, 250.0, False),
     ("feedforward_lead_s", 0.0, 2.5e-3, False),
 )
+Variables = tuple[tuple[str, float, float, bool], ...]
+#: the active damping's (``--active-damping``): gain [V per m/s^2], band-pass centre and width
+DAMPING_VARIABLES: Variables = (
+    ("damping_gain_v_per_m_s2", -2.0, 2.0, False),
+    ("damping_hz", 20.0, 450.0, True),
+    ("damping_ratio", 0.05, 5.0, True),
+)
 
 
-def _bounds(rate_hz: float) -> list[tuple[float, float]]:
+@dataclass(frozen=True)
+class DampingTargets:
+    """What active damping must reach over the set: peak |T| at most ``peak`` at any frequency,
+    |T| / |T passive| at most ``amplification`` over :data:`AMPLIFICATION_BAND_HZ`."""
+
+    peak: float = 6.0
+    amplification: float = 1.5
+
+
+def _variables(damp: DampingTargets | None) -> Variables:
+    return VARIABLES + DAMPING_VARIABLES if damp is not None else VARIABLES
+
+
+def _bounds(rate_hz: float, variables: Variables = VARIABLES) -> list[tuple[float, float]]:
     out = []
-    for name, lo, hi, log in VARIABLES:
-        if name == "notch_hz":
+    for name, lo, hi, log in variables:
+        if name in ("notch_hz", "damping_hz"):
             hi = min(hi, 0.45 * rate_hz)
         out.append((math.log(lo), math.log(hi)) if log else (lo, hi))
     return out
 
 
-def to_params(x: Sequence[float] | FloatArray, base: ControllerParams) -> ControllerParams:
+def to_params(x: Sequence[float] | FloatArray, base: ControllerParams,
+              variables: Variables = VARIABLES) -> ControllerParams:
     vals = {}
-    for (name, _, _, log), v in zip(VARIABLES, x, strict=True):
+    for (name, _, _, log), v in zip(variables, x, strict=True):
         vals[name] = float(math.exp(v)) if log else float(v)
     return replace(base, **vals)
 
 
-def from_params(ctrl: ControllerParams, rate_hz: float) -> FloatArray:
+def from_params(ctrl: ControllerParams, rate_hz: float,
+                variables: Variables = VARIABLES) -> FloatArray:
     x = []
-    for (name, _, _, log), (lo, hi) in zip(VARIABLES, _bounds(rate_hz), strict=True):
+    for (name, _, _, log), (lo, hi) in zip(variables, _bounds(rate_hz, variables), strict=True):
         v = getattr(ctrl, name)
         v = math.log(max(v, 1e-12)) if log else v
         x.append(min(max(v, lo), hi))
@@ -224,25 +296,44 @@ class Design:
     worst_iso_pct: dict[str, float]  # per target frequency, over the design points
     nominal_iso_pct: dict[str, float]
     score: float  # max_k worst |T_k| / allowed |T_k| (<= 1: every target met)
+    worst_peak: float = math.nan  # max |T| over the grid and the set
+    nominal_peak: float = math.nan
+    worst_amplification: float = math.nan  # max |T| / |T passive| over the band and the set
+    damping_met: bool = True  # the damping targets (if any) are met at every design point
 
 
-def _cost(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray, rd_min: float) -> float:
+def _cost(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray, rd_min: float,
+          damp: DampingTargets | None = None) -> float:
     """Lexicographic: a design short of the margin costs 100 + 1000 x the shortfall, an
     unstable one 100 + 10 per unstable plant; a feasible one the sum over the targets of the log
     excess of the worst |T| over the allowed |T| (zero when every target is met, a balanced
-    compromise when not) plus a small pull towards more isolation beyond the targets."""
+    compromise when not) plus a small pull towards more isolation beyond the targets.  With
+    damping targets, the log excess of the worst peak and amplification over theirs is added
+    (and a small pull towards a lower peak)."""
     figs = evaluate(ctrl, ps, poles=False)
     short = rd_min + RD_SLACK - figs.worst_rd
     if short > 0.0:
         return 100.0 + 1000.0 * short
-    figs = evaluate(ctrl, ps)
+    figs = evaluate(ctrl, ps, grid_t=damp is not None)
     unstable = sum(1 for s in figs.stable if not s)
     if unstable:
         return 100.0 + 10.0 * unstable
     ratio = figs.worst_abs_t / allowed
     excess = float(np.sum(np.log(np.maximum(ratio, 1.0))))
-    return excess + 0.01 * float(np.sum(np.log(np.maximum(ratio, 1e-6))))
+    cost = excess + 0.01 * float(np.sum(np.log(np.maximum(ratio, 1e-6))))
+    if damp is not None:
+        cost += (ISOLATION_WEIGHT - 1.0) * excess  # the isolation comes first
+        assert figs.peak is not None and figs.amplification is not None
+        peak, amp = float(figs.peak.max()), float(figs.amplification.max())
+        cost += (math.log(max(peak / damp.peak, 1.0)) + math.log(max(amp / damp.amplification,
+                                                                      1.0))
+                 + 0.01 * math.log(peak))
+    return cost
 
+
+#: with damping targets: weight of the isolation excess against the peak's and the
+#: amplification's (the damping must not buy its peak with the isolation)
+ISOLATION_WEIGHT = 10.0
 
 #: designs aim this far inside the margin constraint so the result meets it strictly
 RD_SLACK = 0.002
@@ -253,15 +344,17 @@ POPULATION = 24
 
 
 def _design(ps: PlantSet, base: ControllerParams, starts: list[FloatArray], allowed: FloatArray,
-            rd_min: float, seed: int, maxiter: int, maxfev: int = 800) -> Design:
-    bounds = _bounds(ps.rate_hz)
+            rd_min: float, seed: int, maxiter: int, maxfev: int = 800,
+            damp: DampingTargets | None = None, variables: Variables | None = None) -> Design:
+    variables = variables if variables is not None else _variables(damp)
+    bounds = _bounds(ps.rate_hz, variables)
 
     def f(x: FloatArray) -> float:
         try:
-            ctrl = to_params(x, base)
+            ctrl = to_params(x, base, variables)
         except ValueError:  # a parameter outside its schema range (e.g. notch at Nyquist)
             return 1e6
-        return _cost(ctrl, ps, allowed, rd_min)
+        return _cost(ctrl, ps, allowed, rd_min, damp)
 
     pop = np.array(starts)
     if maxiter > 0:
@@ -280,18 +373,22 @@ def _design(ps: PlantSet, base: ControllerParams, starts: list[FloatArray], allo
                                  options={"maxfev": maxfev, "xatol": 1e-5, "fatol": 1e-7})
     x = nm.x if nm.fun <= f(x0) else x0
     x = np.clip(x, *np.array(bounds).T)
-    ctrl = to_params(x, base)
-    return summarize_design(ctrl, ps, allowed, rd_min)
+    ctrl = to_params(x, base, variables)
+    return summarize_design(ctrl, ps, allowed, rd_min, damp)
 
 
 def summarize_design(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray,
-                     rd_min: float) -> Design:
-    figs = evaluate(ctrl, ps)
+                     rd_min: float, damp: DampingTargets | None = None) -> Design:
+    figs = evaluate(ctrl, ps, grid_t=True)
+    assert figs.peak is not None and figs.amplification is not None
     keys = [f"{f:g}" for f in ps.target_hz]
     worst = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.worst_abs_t, strict=True)}
     nom = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.abs_t[0], strict=True)}
+    peak, amp = float(figs.peak.max()), float(figs.amplification.max())
+    met = damp is None or (peak <= damp.peak + 1e-9 and amp <= damp.amplification + 1e-9)
     return Design(ctrl, rd_min, figs.all_stable and figs.worst_rd >= rd_min - 1e-9,
-                  figs.worst_rd, worst, nom, float(np.max(figs.worst_abs_t / allowed)))
+                  figs.worst_rd, worst, nom, float(np.max(figs.worst_abs_t / allowed)),
+                  peak, float(figs.peak[0]), amp, met)
 
 
 @dataclass
@@ -306,6 +403,7 @@ class TuneResult:
     baseline: dict[str, Any]  # the starting controller over the same set
     tradeoff: list[dict[str, Any]] = field(default_factory=list)
     verdict: str = ""
+    undamped: dict[str, Any] = field(default_factory=dict)  # --active-damping: the PI alone
     seconds: float = 0.0  # wall time
     cpu_seconds: float = 0.0
 
@@ -321,9 +419,12 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
          uncertainty: Mapping[str, tuple[float, float]] | None = None,
          min_return_difference: float = 0.5, n_interior: int = 20, n_check: int = 200,
          seed: int = 1, maxiter: int = 30,
-         tradeoff_margins: Sequence[float] = (0.3, 0.4, 0.6)) -> TuneResult:
+         tradeoff_margins: Sequence[float] = (0.3, 0.4, 0.6),
+         damping: DampingTargets | None = None) -> TuneResult:
     """The worst-case design; ``base`` is the starting point (and supplies the fixed fields:
-    derivative gain and filter, output limit).  Raises :class:`TuneError` on bad input."""
+    derivative gain and filter, output limit).  ``damping``: design the active damping too
+    (:mod:`hydro_iso.core.damping`) for these targets.  Raises :class:`TuneError` on bad
+    input."""
     t0, c0 = time.monotonic(), time.process_time()
     if len(target_hz) != len(target_pct) or not target_hz:
         raise TuneError("give one isolation target per frequency")
@@ -339,11 +440,38 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
     pts = design_points(nominal, ranges, n_interior, seed)
     ps = PlantSet.build(nominal, sensor, pts, rate_hz, target_hz)
     allowed = 1.0 - np.asarray(target_pct, dtype=float) / 100.0
-    x_base = from_params(base, rate_hz)
-    baseline = summarize_design(base, ps, allowed, min_return_difference)
-    # starts: the given controller and detuned copies of it (less loop gain, more margin)
-    starts = [x_base] + [from_params(replace(base, kp=base.kp * g, ki_per_s=base.ki_per_s * g),
-                                     rate_hz) for g in (0.5, 0.25)]
+    if damping is not None and not (damping.peak > 1.0 and damping.amplification > 0.0):
+        raise TuneError(f"damping targets: peak {damping.peak:g} must exceed 1 and the "
+                        f"amplification {damping.amplification:g} must be positive")
+    var = _variables(damping)
+    baseline = summarize_design(base, ps, allowed, min_return_difference, damping)
+    # starts: the given controller and detuned copies of it (less loop gain, more margin);
+    # with damping also each of them with a moderate band-pass around the mode
+    pis = [base] + [replace(base, kp=base.kp * g, ki_per_s=base.ki_per_s * g)
+                    for g in (0.5, 0.25)]
+    allowed_d = allowed
+    undamped: dict[str, Any] = {}  # with damping: the PI designed without it, for comparison
+    if damping is not None:
+        # first the PI alone (the search without damping), then the damping with it.  The
+        # isolation kept: the targets, or the undamped design's worst case where that falls
+        # short of them (the damping must not buy its peak with isolation below either;
+        # keeping an undamped design's isolation beyond the targets would leave the peak
+        # where it is: 30 -> 28 on K_L +-20 %, M +-10 %, against 24 -> 8 at the targets)
+        d0 = _design(ps, base, [from_params(c, rate_hz) for c in pis], allowed,
+                     min_return_difference, seed, maxiter, 800)
+        allowed_d = np.maximum(allowed, 1.02 * (1.0 - np.array(list(d0.worst_iso_pct.values()))
+                                                / 100.0))
+        pis = [d0.ctrl] + [replace(d0.ctrl, damping_gain_v_per_m_s2=g, damping_hz=f,
+                                   damping_ratio=r)
+                           for g, f, r in ((0.2, 300.0, 2.0), (0.1, 300.0, 4.0),
+                                           (0.06, 220.0, 2.0), (0.03, 150.0, 1.0))]
+        if damping_enabled(base):
+            pis.append(base)
+        undamped = {"worst_rd": d0.worst_rd, "worst_iso_pct": d0.worst_iso_pct,
+                    "nominal_iso_pct": d0.nominal_iso_pct, "worst_peak": d0.worst_peak,
+                    "nominal_peak": d0.nominal_peak,
+                    "worst_amplification": d0.worst_amplification}
+    starts = [from_params(c, rate_hz, var) for c in pis]
     keys = [f"{f:g}" for f in target_hz]
     # the main design first; each trade-off margin then starts from every design so far, and
     # every margin keeps the best design found for it (a design for a larger margin is a
@@ -353,25 +481,32 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                    key=lambda r: (r != min_return_difference, abs(r - min_return_difference)))
     for rd in order:
         main = rd == min_return_difference
-        st = starts + [from_params(d.ctrl, rate_hz) for d in designs.values()]
-        designs[rd] = _design(ps, base, st, allowed, rd, seed, maxiter if main else maxiter // 3,
-                              800 if main else 300)
+        st = starts + [from_params(d.ctrl, rate_hz, var) for d in designs.values()]
+        designs[rd] = _design(ps, base, st, allowed_d, rd, seed,
+                              maxiter if main else maxiter // 3, 800 if main else 300, damping)
     for rd in designs:
-        costs = [(_cost(d.ctrl, ps, allowed, rd), i) for i, d in enumerate(designs.values())]
+        costs = [(_cost(d.ctrl, ps, allowed_d, rd, damping), i)
+                 for i, d in enumerate(designs.values())]
         best = list(designs.values())[min(costs)[1]]
         if best is not designs[rd]:
-            designs[rd] = summarize_design(best.ctrl, ps, allowed, rd)
+            designs[rd] = summarize_design(best.ctrl, ps, allowed, rd, damping)
     design = designs[min_return_difference]
-    met = design.feasible and design.score <= 1.0 + 1e-9
+    met = design.feasible and design.score <= 1.0 + 1e-9 and design.damping_met
     # check on fresh interior samples (seed + 1): not used by the search
-    chk_pts = design_points(nominal, ranges, n_check, seed + 1)[3 ** len(ranges):]
-    chk = evaluate(design.ctrl, PlantSet.build(nominal, sensor, chk_pts, rate_hz, target_hz))
+    n_corners = len(design_points(nominal, ranges, 0, seed))  # 3^n, fewer for fixed factors
+    chk_pts = design_points(nominal, ranges, n_check, seed + 1)[n_corners:]
+    chk = evaluate(design.ctrl, PlantSet.build(nominal, sensor, chk_pts, rate_hz, target_hz),
+                   grid_t=True)
+    assert chk.peak is not None and chk.amplification is not None
     check = {"samples": len(chk_pts), "all_stable": chk.all_stable, "worst_rd": chk.worst_rd,
              "worst_iso_pct": {k: float(100 * (1 - t))
-                               for k, t in zip(keys, chk.worst_abs_t, strict=True)}}
+                               for k, t in zip(keys, chk.worst_abs_t, strict=True)},
+             "worst_peak": float(chk.peak.max()),
+             "worst_amplification": float(chk.amplification.max())}
     tradeoff: list[dict[str, Any]] = [
         {"min_return_difference": rd, "feasible": d.feasible, "worst_rd": d.worst_rd,
-         "worst_iso_pct": d.worst_iso_pct, "nominal_iso_pct": d.nominal_iso_pct}
+         "worst_iso_pct": d.worst_iso_pct, "nominal_iso_pct": d.nominal_iso_pct,
+         "worst_peak": d.worst_peak, "worst_amplification": d.worst_amplification}
         for rd, d in sorted(designs.items())]
     if met:
         verdict = (f"every target met at every design point with min|1+L| >= "
@@ -384,11 +519,19 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
         short = [f"{k} Hz: worst {design.worst_iso_pct[k]:.1f} % < {p:g} %"
                  for k, p in zip(keys, target_pct, strict=True)
                  if design.worst_iso_pct[k] < p - 1e-9]
+        if damping is not None and not design.damping_met:
+            short.append(f"worst peak |T| {design.worst_peak:.2f} (target <= {damping.peak:g}),"
+                         f" worst amplification in {AMPLIFICATION_BAND_HZ[0]:g}-"
+                         f"{AMPLIFICATION_BAND_HZ[1]:g} Hz {design.worst_amplification:.2f} "
+                         f"(target <= {damping.amplification:g})")
         verdict = (f"margin met, targets NOT all reachable over the set ({'; '.join(short)}); "
                    "the trade-off shows what a smaller margin would buy")
     return TuneResult(design, dict(zip(keys, map(float, target_pct), strict=True)), met,
                       ranges, rate_hz, len(pts), check,
                       {"worst_rd": baseline.worst_rd, "worst_iso_pct": baseline.worst_iso_pct,
                        "nominal_iso_pct": baseline.nominal_iso_pct,
+                       "worst_peak": baseline.worst_peak,
+                       "worst_amplification": baseline.worst_amplification,
                        "stable_everywhere": all(evaluate(base, ps).stable)},
-                      tradeoff, verdict, time.monotonic() - t0, time.process_time() - c0)
+                      tradeoff, verdict, undamped, time.monotonic() - t0,
+                      time.process_time() - c0)
