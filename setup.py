@@ -10,7 +10,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "hydro_iso"
-NODES = ["ground_emulator", "plant", "controller", "recorder", "player"]
+NODES = ["ground_emulator", "plant", "controller", "recorder", "player", "excitation"]
 
 setup(
     name=PACKAGE,

@@ -49,6 +49,13 @@ SIM_MACHINE = Topic(
     "/sim/machine", "sensor_msgs/msg/JointState", "plant",
     'name ["machine"]: absolute machine displacement [m], velocity [m/s] (simulation only)',
 )
+MACHINE_IMU = Topic(
+    "/machine/imu", "sensor_msgs/msg/Imu", "plant (later: accelerometer driver on the machine)",
+    "linear_acceleration.z = vertical acceleration of the machine [m/s^2] (frame_id "
+    '"machine"); header.stamp = the /joint_states sample it belongs to; '
+    "orientation_covariance[0] = -1 (no orientation); read by the controller with active "
+    "damping",
+)
 DIAGNOSTICS = Topic(
     "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "every node",
     "loop rate, period jitter, overruns, saturations, health",
@@ -64,9 +71,10 @@ RECORDER_PROGRESS = Topic(
 
 ALL_TOPICS: tuple[Topic, ...] = (
     GROUND_IMU, JOINT_STATES, VALVE_COMMANDS, PRESSURE_A, PRESSURE_B, SIM_GROUND, SIM_MACHINE,
-    DIAGNOSTICS,
+    DIAGNOSTICS, MACHINE_IMU,
 )
 
 ACTUATOR_JOINT = "actuator"
 GROUND_JOINT = "ground"
 MACHINE_JOINT = "machine"
+MACHINE_FRAME = "machine"

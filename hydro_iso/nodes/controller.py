@@ -50,6 +50,7 @@ from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
 from hydro_iso.core.command import GROUND_QUEUE_DEPTH, SupervisedController, Supervision
+from hydro_iso.core.damping import enabled as damping_enabled
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 from hydro_iso.nodes import convert, qos, wire
 from hydro_iso.nodes.guard import InputGuard
@@ -119,6 +120,13 @@ class Controller(InputGuard, SchemaNode):
             imu_qos.depth = GROUND_QUEUE_DEPTH
         self.create_subscription(Imu, contract.GROUND_IMU.name, self._on_imu, imu_qos,
                                  raw=True)
+        # active damping: the machine accelerometer of each feedback sample (by stamp)
+        self.damped = self.enabled and damping_enabled(self.ctrl)
+        self._macc_by_stamp: dict[int, float] = {}
+        self._macc_last: float | None = None  # realtime: the newest, if the sample's is late
+        if self.damped:
+            self.create_subscription(Imu, contract.MACHINE_IMU.name, self._on_machine_imu,
+                                     qos.sample_qos(lockstep), raw=True)
         self.log = SampleLog(CONTROLLER_COLUMNS)
         self._imu_by_stamp: dict[int, float] = {}  # lockstep: ground samples by stamp
         self._pending: dict[int, float] = {}  # lockstep: feedback stamp -> stroke
@@ -184,6 +192,21 @@ class Controller(InputGuard, SchemaNode):
         if self.core.events:
             self._log_events()
 
+    def _on_machine_imu(self, msg: bytes | Imu) -> None:
+        topic = contract.MACHINE_IMU.name
+        try:
+            stamp, accel = (wire.imu_accel(msg) if isinstance(msg, bytes)
+                            else convert.imu_accel(msg))
+        except convert.ConversionError as err:
+            self._reject(topic, str(err))
+            return
+        self._macc_by_stamp[stamp] = accel
+        self._macc_last = accel
+        if self.mode == "lockstep":
+            self._drain()
+        elif len(self._macc_by_stamp) > 16:  # realtime: keep the newest few
+            del self._macc_by_stamp[min(self._macc_by_stamp)]
+
     def _on_joint_states(self, msg: bytes | JointState) -> None:
         topic = contract.JOINT_STATES.name
         try:
@@ -208,7 +231,9 @@ class Controller(InputGuard, SchemaNode):
         now = time.time_ns()
         # wakeup: callback start (wall clock) - the sample's stamp (the plant's deadline)
         self.stats.add(now, j.stamp_ns)
-        current = self.core.feedback(j.stamp_ns, j.position, now)
+        # active damping: the machine acceleration of this sample (not there yet: the newest)
+        macc = self._macc_by_stamp.pop(j.stamp_ns, self._macc_last) if self.damped else None
+        current = self.core.feedback(j.stamp_ns, j.position, now, macc)
         if current is None:
             self._reject(topic, f"stale sample ({(now - j.stamp_ns) / 1e6:.0f} ms old)")
         else:
@@ -243,16 +268,20 @@ class Controller(InputGuard, SchemaNode):
         sample is there (the calls of the offline loop, in its order)."""
         while self._pending:
             stamp = min(self._pending)
-            accel = self._imu_by_stamp.pop(stamp, None)
-            if accel is None:
+            accel = self._imu_by_stamp.get(stamp)
+            if accel is None or (self.damped and stamp not in self._macc_by_stamp):
                 return
+            del self._imu_by_stamp[stamp]
+            macc = self._macc_by_stamp.pop(stamp) if self.damped else None
             t0 = time.perf_counter_ns()
             self.core.ground(stamp, accel)
-            current = self.core.feedback(stamp, self._pending.pop(stamp), stamp)
+            current = self.core.feedback(stamp, self._pending.pop(stamp), stamp, macc)
             self.core.drain_events()  # lockstep: no faults to report (the offline sequence)
             self._publish_command(stamp, 0.0 if current is None else current, t0)
             for old in [s for s in self._imu_by_stamp if s < stamp]:
                 del self._imu_by_stamp[old]
+            for old in [s for s in self._macc_by_stamp if s < stamp]:
+                del self._macc_by_stamp[old]
 
     def _publish_command(self, stamp_ns: int, current: float, t0: int) -> None:
         """Publish the command answering feedback sample ``stamp_ns`` at once."""

@@ -2,10 +2,11 @@
 """Plant node: the actuator and the machine, the loop's clock.
 
 Per sample k it reports the core plant's output at t_k on ``/joint_states`` (stroke, stroke
-velocity, piston force), ``/actuator/pressure_a|b`` and ``/sim/machine``, and advances the
-core plant from t_k to t_k+1 with the valve current latched at t_k (the newest command: the one
-computed from sample k-1, i.e. one sample of computation delay) and the ground sampled at t_k
-and t_k+1 (first-order hold), taken from ``/sim/ground``.
+velocity, piston force), ``/actuator/pressure_a|b``, ``/sim/machine`` and ``/machine/imu``
+(the emulated machine accelerometer, :class:`~hydro_iso.core.damping.MachineAccelParams`), and
+advances the core plant from t_k to t_k+1 with the valve current latched at t_k (the newest
+command: the one computed from sample k-1, i.e. one sample of computation delay) and the ground
+sampled at t_k and t_k+1 (first-order hold), taken from ``/sim/ground``.
 
 * realtime: a deadline thread (:class:`~hydro_iso.nodes.timing.DeadlineLoop`) runs the
   samples at ``rate_hz`` on absolute deadlines of the steady clock.  Commands are latched by a
@@ -62,10 +63,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.duration import Duration
 from rclpy.lifecycle import State, TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import FluidPressure, Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
+from hydro_iso.core.control import Accelerometer
+from hydro_iso.core.damping import MachineAccelParams, machine_accel
 from hydro_iso.core.loop import make_plant
 from hydro_iso.core.params import (
     DEFAULT_PLANT_MODEL,
@@ -116,6 +119,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         super().__init__(node_name, **kwargs)
         self.params = self.declare_schema(PlantParams, read_only=True)
         self.loop_params = self.declare_schema(LoopParams, read_only=True)
+        # the emulated machine accelerometer (/machine/imu, for active damping)
+        self.machine_sensor = self.declare_schema(MachineAccelParams, read_only=True)
         name = self.get_name()
         self.kind = check_choice(name, "plant", self.declare_value(
             "plant", DEFAULT_PLANT_MODEL, "plant model: nonlinear (default: the supply "
@@ -272,6 +277,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self._pa_pub = self.create_publisher(FluidPressure, contract.PRESSURE_A.name, sq)
         self._pb_pub = self.create_publisher(FluidPressure, contract.PRESSURE_B.name, sq)
         self._machine_pub = self.create_publisher(JointState, contract.SIM_MACHINE.name, sq)
+        self._macc_pub = self.create_publisher(Imu, contract.MACHINE_IMU.name, sq)
+        self._macc = Accelerometer(self.machine_sensor.sensor(), self.dt_s)
         self._clock_pub = (self.create_publisher(Clock, "/clock", qos.clock_qos())
                            if lockstep else None)
         # raw subscriptions and pre-serialized publishing (nodes.wire): the same bytes on the
@@ -301,7 +308,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         self._start_timer = self.create_timer(0.02, self._maybe_start, clock=steady_clock(),
                                               autostart=False)
         self._entities = [self._js_pub, self._pa_pub, self._pb_pub, self._machine_pub,
-                          self._clock_pub, self._cmd_sub, self._ground_sub, self._start_timer]
+                          self._macc_pub, self._clock_pub, self._cmd_sub, self._ground_sub,
+                          self._start_timer]
         self._ground_newest_stamp: int | None = None
         # lockstep: flow control with a recorder (contract.RECORDER_PROGRESS)
         self._recorded_ns = -self.period_ns  # newest /clock the recorder has written
@@ -439,6 +447,11 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
     # -- one sample ---------------------------------------------------------------------------
 
     def _publish_output(self, stamp_ns: int, out: PlantOutput) -> None:
+        # the machine accelerometer first: with active damping the controller answers the
+        # /joint_states sample once it has both
+        self._macc_pub.publish(wire.imu_bytes(
+            stamp_ns, self._macc.update(machine_accel(self.params, out)),
+            contract.MACHINE_FRAME))
         self._js_pub.publish(wire.actuator_bytes(stamp_ns, out))
         self._pa_pub.publish(wire.pressure_bytes(stamp_ns, out.pressure_a_pa, "chamber_a"))
         self._pb_pub.publish(wire.pressure_bytes(stamp_ns, out.pressure_b_pa, "chamber_b"))
@@ -720,7 +733,7 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             deadline = time.monotonic() + (ACK_TIMEOUT_S if self.mode == "lockstep"
                                            else REALTIME_ACK_TIMEOUT_S)
             for pub in (self._js_pub, self._pa_pub, self._pb_pub, self._machine_pub,
-                        self._clock_pub):
+                        self._macc_pub, self._clock_pub):
                 left = deadline - time.monotonic()
                 if pub is not None and left > 0:
                     pub.wait_for_all_acked(Duration(seconds=left))
