@@ -153,3 +153,21 @@ def test_excite_identify_tune_in_lockstep(ros_context: object, executor: object,
     assert mine.stable and mine.min_return_difference >= 0.5 > default.min_return_difference
     for f in ("5", "20", "30"):
         assert mine.iso_pct_at[f] > default.iso_pct_at[f] + 0.2, (f, mine, default)
+
+
+def test_excitation_out_of_limits_is_refused(ros_context: object) -> None:
+    """A signal the actuator cannot take is refused at start-up with the reasons, one line."""
+    from rclpy.parameter import Parameter
+
+    from hydro_iso.nodes.excitation import Excitation
+    from hydro_iso.nodes.params import NodeParameterError
+
+    with pytest.raises(NodeParameterError, match="excitation refused: amplitude 30 mA exceeds"):
+        Excitation(context=ros_context, parameter_overrides=[
+            Parameter("excitation_amplitude_a", value=0.03)])
+    with pytest.raises(NodeParameterError,
+                       match=r"predicted load pressure up to \d+ bar exceeds half what"):
+        Excitation(context=ros_context, parameter_overrides=[
+            Parameter("excitation_amplitude_a", value=0.01),
+            Parameter("excitation_f_lo_hz", value=100.0),
+            Parameter("excitation_f_hi_hz", value=200.0)])
