@@ -45,6 +45,8 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -152,6 +154,21 @@ class Controller(InputGuard, SchemaNode):
         return self.core
 
     # -- parameters ---------------------------------------------------------------------------
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """The schema's validation, and active damping switched on or off only at start-up
+        (the /machine/imu subscription and the lockstep handshake depend on it)."""
+        result = super()._on_set_parameters(params)
+        damped = getattr(self, "damped", None)  # None while the parameters are declared
+        if not result.successful or damped is None or not self.enabled:
+            return result
+        new = self._candidates(params).get(ControllerParams)
+        if new is not None and damping_enabled(new) != damped:
+            return SetParametersResult(successful=False, reason=(
+                "damping_gain_v_per_m_s2: active damping is switched "
+                f"{'off' if damped else 'on'} only at start-up (it needs /machine/imu); "
+                "restart the controller with the gain in its parameter file"))
+        return result
 
     def _on_gains(self, new: ControllerParams) -> None:
         self.ctrl = new

@@ -171,3 +171,25 @@ def test_excitation_out_of_limits_is_refused(ros_context: object) -> None:
             Parameter("excitation_amplitude_a", value=0.01),
             Parameter("excitation_f_lo_hz", value=100.0),
             Parameter("excitation_f_hi_hz", value=200.0)])
+
+
+def test_damping_is_switched_only_at_start_up(ros_context: object) -> None:
+    """A live gain change is applied; switching the damping on or off live is refused with the
+    reason (the /machine/imu subscription is made at start-up)."""
+    from rclpy.parameter import Parameter
+
+    from hydro_iso.nodes.controller import Controller
+
+    plain = Controller(context=ros_context)
+    (res,) = plain.set_parameters([Parameter("damping_gain_v_per_m_s2", value=0.1)])
+    assert not res.successful and "only at start-up" in res.reason
+    assert plain.core.damping is None
+    damped = Controller(context=ros_context, node_name="damped", parameter_overrides=[
+        Parameter(k, value=float(v)) for k, v in asdict(DAMPED).items()])
+    assert damped.damped and damped.core.damping is not None
+    (res,) = damped.set_parameters([Parameter("damping_gain_v_per_m_s2", value=0.3)])
+    assert res.successful and damped.core.damping.ctrl.damping_gain_v_per_m_s2 == 0.3
+    (res,) = damped.set_parameters([Parameter("damping_gain_v_per_m_s2", value=0.0)])
+    assert not res.successful and "switched off only at start-up" in res.reason
+    for node in (plain, damped):
+        node.destroy_node()
