@@ -35,9 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--active-damping", action="store_true",
                         help="also design band-limited machine-acceleration feedback "
                              "(/machine/imu) for the peak and amplification targets")
-    parser.add_argument("--peak", type=float, default=6.0, metavar="T",
+    parser.add_argument("--peak", type=float, default=None, metavar="T",
                         help="with --active-damping: worst-case peak |T| target (default 6)")
-    parser.add_argument("--max-amplification", type=float, default=1.5, metavar="X",
+    parser.add_argument("--max-amplification", type=float, default=None, metavar="X",
                         help="with --active-damping: worst-case |T| / |T passive| target over "
                              "50-150 Hz (default 1.5)")
     parser.add_argument("--seed", type=int, default=1, help="sampling and search seed")
@@ -68,12 +68,16 @@ def run(args: argparse.Namespace) -> int:
             [90.0, 60.0][: len(args.freqs)] + [0.0] * max(0, len(args.freqs) - 2))
         if args.interior < 0:
             raise TuneError("--interior must be >= 0")
+        if not args.active_damping and (args.peak, args.max_amplification) != (None, None):
+            raise TuneError("--peak and --max-amplification are targets of --active-damping")
+        damping = DampingTargets(6.0 if args.peak is None else args.peak,
+                                 1.5 if args.max_amplification is None
+                                 else args.max_amplification)
         res = tune(s.plant, s.sensor, start, rate_hz=rate, target_hz=args.freqs,
                    target_pct=targets, uncertainty=parse_uncertainty(args.uncertainty),
                    min_return_difference=args.min_return_difference,
                    n_interior=args.interior, seed=args.seed,
-                   damping=(DampingTargets(args.peak, args.max_amplification)
-                            if args.active_damping else None))
+                   damping=damping if args.active_damping else None)
     except (TuneError, *USER_ERRORS) as err:
         return fail("tune", err)
     d = res.design
@@ -107,8 +111,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"({res.design_points} design points, checked on {res.check['samples']} fresh "
           f"samples: all stable {res.check['all_stable']}, min|1+L| "
           f"{res.check['worst_rd']:.3f}; {res.seconds:.1f} s, CPU {res.cpu_seconds:.1f} s)\n")
-    peak_t = f"<= {args.peak:g}" if args.active_damping else ""
-    amp_t = f"<= {args.max_amplification:g}" if args.active_damping else ""
+    peak_t = f"<= {damping.peak:g}" if args.active_damping else ""
+    amp_t = f"<= {damping.amplification:g}" if args.active_damping else ""
     rows: list[tuple[object, ...]] = [
         ("target", *[f"{res.targets_pct[k]:g} %" for k in keys], "", "", peak_t, amp_t)]
     rows.append(("start controller (worst)", *[res.baseline["worst_iso_pct"][k] for k in keys],

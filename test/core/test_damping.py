@@ -142,3 +142,13 @@ def test_tune_designs_the_damping_and_reports_the_peak() -> None:
     assert nominal.peak == pytest.approx(d.nominal_peak, rel=0.05)  # report's finer grid
     if not res.targets_met:
         assert "peak" in res.verdict or "%" in res.verdict
+
+
+def test_tune_cli_damping_targets_need_the_option(capsys: pytest.CaptureFixture[str]) -> None:
+    from hydro_iso.cli import main
+
+    assert main(["tune", "--peak", "5"]) == 2
+    assert "--peak and --max-amplification are targets of --active-damping" in \
+        capsys.readouterr().err
+    assert main(["tune", "--active-damping", "--peak", "0.5"]) == 2
+    assert "peak 0.5 must exceed 1" in capsys.readouterr().err
