@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -37,60 +37,10 @@ from hydro_iso.core.params import (
     check_rate,
     with_changes,
 )
-from hydro_iso.core.plant import GroundSample, LinearPlant, NonlinearPlant, Plant
+from hydro_iso.core.plant import GroundSample, PlantKind, make_plant
+from hydro_iso.core.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S, CommandHold
 
 FloatArray = np.ndarray
-PlantKind = Literal["linear", "nonlinear"]
-
-
-def make_plant(kind: PlantKind, params: PlantParams, dt_s: float, substeps: int = 2) -> Plant:
-    if kind == "linear":
-        return LinearPlant(params, dt_s)
-    if kind == "nonlinear":
-        return NonlinearPlant(params, dt_s, substeps)
-    raise ValueError(f"plant kind {kind!r}: expected 'linear' or 'nonlinear'")
-
-
-class ControllerStep:
-    """The controller of the fault-free loop, one ground and one feedback sample per step
-    (sample k stamped k / rate): a :class:`SupervisedController` fed in lockstep order.
-
-    The accelerometer model runs where the sensor is (the ground emulator); this step takes the
-    measured acceleration.
-    """
-
-    def __init__(self, plant: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams,
-                 dt_s: float) -> None:
-        self.rate_hz = 1.0 / dt_s
-        self.core = SupervisedController(plant, ctrl, with_changes(sensor,
-                                                                   accel_rate_hz=self.rate_hz))
-        self.k = 0
-
-    @property
-    def pid(self) -> PID | None:
-        return self.core.pid
-
-    @property
-    def command_v(self) -> float:
-        return self.core.command_v
-
-    @property
-    def feedback_v(self) -> float:
-        return self.core.feedback_v
-
-    @property
-    def output_v(self) -> float:
-        return self.core.output_v
-
-    def update(self, measured_accel_m_s2: float, stroke_m: float,
-               machine_accel_m_s2: float | None = None) -> float:
-        """Returns the valve current [A] to apply from the next sample on (the measured machine
-        acceleration is used with active damping)."""
-        stamp = sample_stamp_ns(self.k, self.rate_hz)
-        self.k += 1
-        self.core.ground(stamp, measured_accel_m_s2)
-        current = self.core.feedback(stamp, stroke_m, stamp, machine_accel_m_s2)
-        return 0.0 if current is None else current
 
 
 @dataclass(frozen=True)
@@ -129,15 +79,22 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
              plant_kind: PlantKind = "linear", substeps: int = 2,
              faults: tuple[Fault, ...] | list[Fault] = (),
              supervision: Supervision | None = None,
+             watchdog_timeout_s: float = WATCHDOG_TIMEOUT_S,
+             watchdog_ramp_s: float = WATCHDOG_RAMP_S,
              machine_sensor: SensorParams | None = None) -> SimResult:
     """Run the closed loop offline (``ctrl=None``: passive mount, zero valve current).
 
     Sample k is stamped k / rate; the controller is a :class:`SupervisedController` fed as the
     lockstep nodes feed it (ground sample k, then feedback sample k).  ``faults``
     (:mod:`hydro_iso.core.injection`) change which samples reach it, when, and which
-    processes run.  With active damping (``ctrl.damping_gain_v_per_m_s2``) the controller
-    also gets the machine acceleration through ``machine_sensor`` (default: the plant node's
-    default machine accelerometer, ideal)."""
+    processes run; with faults the valve current goes through the realtime plant's
+    :class:`~hydro_iso.core.watchdog.CommandHold` (``watchdog_timeout_s``, ``watchdog_ramp_s``;
+    a new one per plant process), so a stalled or dead controller trips and ramps to 0 A, and
+    the commands resume bumplessly, as on the node.  Without faults the plant applies the
+    command answering the previous sample, as in lockstep.  With active damping
+    (``ctrl.damping_gain_v_per_m_s2``) the controller also gets the machine acceleration
+    through ``machine_sensor`` (default: the plant node's default machine accelerometer,
+    ideal)."""
     check_rate(rate_hz, plant_params)
     dt = 1.0 / rate_hz
     # offline, the ground is sampled at the loop rate
@@ -154,6 +111,14 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
 
     def new_controller() -> SupervisedController:
         return SupervisedController(plant_params, ctrl, sensor, supervision)
+
+    period_ns = sample_stamp_ns(1, rate_hz)
+
+    def new_hold(first_stamp_ns: int) -> CommandHold:  # a plant process's, from its start
+        h = CommandHold(period_ns, watchdog_timeout_s * rate_hz, watchdog_ramp_s,
+                        plant_params.valve_max_current_a)
+        h.start_run(first_stamp_ns)
+        return h
 
     ctl: SupervisedController | None = None if 0 in plan.absent else new_controller()
     state = plant.initial_state(GroundSample(float(gx[0]), float(gv[0]), float(ga[0])))
@@ -186,15 +151,18 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
         n_faulty = 0
     else:
         n_faulty = n
+    hold = new_hold(0)
     for k in range(n_faulty):
         g_now = g_next
         g_next = GroundSample(gxl[k + 1], gvl[k + 1], gal[k + 1])
         stamp = sample_stamp_ns(k, rate_hz)
         if k in plan.plant_starts:  # a new plant process: from rest on the moving ground
             state = plant.initial_state(g_now)
-            latest_a = 0.0
+            hold = new_hold(stamp)
         plant_up = k not in plan.plant_down
-        applied_a = latest_a if plant_up else 0.0
+        # the hold latches what arrived before this sample; commands arrive mid-period
+        applied_a = hold.latch(stamp) if plant_up else 0.0
+        arrival_ns = stamp + period_ns // 2
         out = plant.output(state)
         measured.append(accel.update(g_now.a_m_s2))
         value = measured[plan.frozen_source(k)]
@@ -221,7 +189,7 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
                 ctl.ground(*ground_now[0])
                 answer = ctl.feedback(*feedback_now[0], stamp, macc.pop(feedback_now[0][0], None))
                 if answer is not None:
-                    latest_a = answer
+                    hold.command(answer, arrival_ns, feedback_now[0][0])
             else:  # in stamp order, a ground sample before the feedback of its stamp
                 msgs = sorted([(s, 0, v) for s, v in ground_now]
                               + [(s, 1, v) for s, v in feedback_now])
@@ -231,7 +199,7 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
                     else:
                         answer = ctl.feedback(s, v, stamp, macc.pop(s, None))
                         if answer is not None:
-                            latest_a = answer
+                            hold.command(answer, arrival_ns, s)
             ctl.check(stamp)
             ctl.drain_events()
         if ctl is None:

@@ -53,15 +53,16 @@ from std_msgs.msg import Float64MultiArray
 from hydro_iso import contract
 from hydro_iso.core.command import GROUND_QUEUE_DEPTH, SupervisedController, Supervision
 from hydro_iso.core.damping import enabled as damping_enabled
+from hydro_iso.core.pairing import LockstepController
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
+from hydro_iso.core.watchdog import Rejections
 from hydro_iso.nodes import convert, qos, wire
-from hydro_iso.nodes.guard import InputGuard
+from hydro_iso.nodes.guard import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, InputGuard
 from hydro_iso.nodes.modes import check_mode
 from hydro_iso.nodes.params import SchemaNode
 from hydro_iso.nodes.runlog import CONTROLLER_COLUMNS, SampleLog
 from hydro_iso.nodes.spin import run_node
 from hydro_iso.nodes.timing import PeriodStats, steady_clock, timing_status
-from hydro_iso.nodes.watchdog import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, Rejections
 
 PLANT_CONSTANTS = ("transducer_v_per_m", "valve_driver_a_per_v", "stroke_limit_m")
 _DEFAULTS = Supervision()
@@ -124,14 +125,14 @@ class Controller(InputGuard, SchemaNode):
                                  raw=True)
         # active damping: the machine accelerometer of each feedback sample (by stamp)
         self.damped = self.enabled and damping_enabled(self.ctrl)
-        self._macc_by_stamp: dict[int, float] = {}
+        self._macc_by_stamp: dict[int, float] = {}  # realtime: the newest few
         self._macc_last: float | None = None  # realtime: the newest, if the sample's is late
         if self.damped:
             self.create_subscription(Imu, contract.MACHINE_IMU.name, self._on_machine_imu,
                                      qos.sample_qos(lockstep), raw=True)
         self.log = SampleLog(CONTROLLER_COLUMNS)
-        self._imu_by_stamp: dict[int, float] = {}  # lockstep: ground samples by stamp
-        self._pending: dict[int, float] = {}  # lockstep: feedback stamp -> stroke
+        # lockstep: which sample is answered when (with damping: once its machine sample is in)
+        self.lockstep = LockstepController(machine=self.damped)
         self._last_stamp: int | None = None
         self.samples = 0
         self.saturations = 0
@@ -196,7 +197,7 @@ class Controller(InputGuard, SchemaNode):
             self._reject(topic, str(err))
             return
         if self.mode == "lockstep":
-            self._imu_by_stamp[stamp] = accel
+            self.lockstep.ground(stamp, accel)
             self._drain()
             return
         skew = self._skewed(stamp)
@@ -217,11 +218,13 @@ class Controller(InputGuard, SchemaNode):
         except convert.ConversionError as err:
             self._reject(topic, str(err))
             return
+        if self.mode == "lockstep":
+            self.lockstep.machine(stamp, accel)
+            self._drain()
+            return
         self._macc_by_stamp[stamp] = accel
         self._macc_last = accel
-        if self.mode == "lockstep":
-            self._drain()
-        elif len(self._macc_by_stamp) > 16:  # realtime: keep the newest few
+        if len(self._macc_by_stamp) > 16:  # realtime: keep the newest few
             del self._macc_by_stamp[min(self._macc_by_stamp)]
 
     def _on_joint_states(self, msg: bytes | JointState) -> None:
@@ -233,8 +236,7 @@ class Controller(InputGuard, SchemaNode):
             self._reject(topic, str(err))
             return
         if self.mode == "lockstep":
-            if self._last_stamp is None or j.stamp_ns > self._last_stamp:
-                self._pending[j.stamp_ns] = j.position
+            if self.lockstep.feedback(j.stamp_ns, j.position):
                 self._drain()
             return
         skew = self._skewed(j.stamp_ns)
@@ -283,22 +285,12 @@ class Controller(InputGuard, SchemaNode):
     def _drain(self) -> None:
         """Lockstep: process pending feedback samples in stamp order while their ground
         sample is there (the calls of the offline loop, in its order)."""
-        while self._pending:
-            stamp = min(self._pending)
-            accel = self._imu_by_stamp.get(stamp)
-            if accel is None or (self.damped and stamp not in self._macc_by_stamp):
-                return
-            del self._imu_by_stamp[stamp]
-            macc = self._macc_by_stamp.pop(stamp) if self.damped else None
+        for stamp, accel, stroke, macc in self.lockstep.ready():
             t0 = time.perf_counter_ns()
             self.core.ground(stamp, accel)
-            current = self.core.feedback(stamp, self._pending.pop(stamp), stamp, macc)
+            current = self.core.feedback(stamp, stroke, stamp, macc)
             self.core.drain_events()  # lockstep: no faults to report (the offline sequence)
             self._publish_command(stamp, 0.0 if current is None else current, t0)
-            for old in [s for s in self._imu_by_stamp if s < stamp]:
-                del self._imu_by_stamp[old]
-            for old in [s for s in self._macc_by_stamp if s < stamp]:
-                del self._macc_by_stamp[old]
 
     def _publish_command(self, stamp_ns: int, current: float, t0: int) -> None:
         """Publish the command answering feedback sample ``stamp_ns`` at once."""

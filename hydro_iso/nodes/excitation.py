@@ -32,13 +32,13 @@ from std_msgs.msg import Float64MultiArray
 from hydro_iso import contract
 from hydro_iso.core import excitation as exc
 from hydro_iso.core.params import PlantParams
+from hydro_iso.core.watchdog import Rejections
 from hydro_iso.nodes import convert, qos, wire
-from hydro_iso.nodes.guard import InputGuard
+from hydro_iso.nodes.guard import DIAG_PERIOD_S, InputGuard
 from hydro_iso.nodes.modes import check_mode
 from hydro_iso.nodes.params import NodeParameterError, SchemaNode
 from hydro_iso.nodes.spin import run_node
 from hydro_iso.nodes.timing import steady_clock
-from hydro_iso.nodes.watchdog import DIAG_PERIOD_S, Rejections
 
 #: defaults: 0.4 mA over 2-450 Hz, 1 s period (the bring-up test's signal: ~4 um of stroke)
 DEFAULT = exc.Multisine(0.0004, 2.0, 450.0, 1.0)
