@@ -478,3 +478,53 @@ def test_a_plain_node_process_schedules_itself_by_role(domain_id: int, tmp_path:
             assert not any(n.startswith("dds.shm") for n in names), names
         finally:
             assert proc.stop() == 0, proc.output()
+
+
+def test_the_recorder_receives_above_the_loop_and_writes_below_it(domain_id: int,
+                                                                  tmp_path: Path) -> None:
+    """``hydro_iso_recorder DIR``: the middleware's threads (which receive the datagrams into
+    the reader queues) run SCHED_FIFO 29, just below the plant, the process's own threads (the
+    executor, the take thread that writes the bag) at the recorder's role priority 20."""
+    from hydro_iso.nodes.recorder import RECEIVE_RT_PRIORITY
+    from hydro_iso.nodes.spin import ROLE_RT_PRIORITY
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pytest.skip("SCHED_FIFO not permitted here")
+    assert ROLE_RT_PRIORITY["recorder"] < RECEIVE_RT_PRIORITY < ROLE_RT_PRIORITY["plant"]
+    env = {k: v for k, v in os.environ.items() if k != "HYDRO_ISO_RT_PRIORITY"}
+    env.update(ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED="1")
+    proc = processes.start("recorder", [*processes.executable("hydro_iso_recorder"),
+                                        str(tmp_path / "bag")], tmp_path, env)
+    try:
+        pid = proc.popen.pid
+        role = (os.SCHED_FIFO, ROLE_RT_PRIORITY["recorder"])
+
+        def threads() -> dict[str, set[tuple[int, int]]]:
+            out: dict[str, set[tuple[int, int]]] = {"dds": set(), "main": set(), "other": set()}
+            for tid in os.listdir(f"/proc/{pid}/task"):
+                with contextlib.suppress(OSError):
+                    name = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
+                    kind = "dds" if name.startswith("dds.") else (
+                        "main" if int(tid) == pid else "other")
+                    out[kind].add((os.sched_getscheduler(int(tid)),
+                                   os.sched_getparam(int(tid)).sched_priority))
+            return out
+
+        deadline = time.monotonic() + 60.0
+        by_name = threads()
+        while role not in by_name["other"] and time.monotonic() < deadline:  # the take thread
+            assert proc.running(), proc.output()
+            time.sleep(0.1)
+            by_name = threads()
+        assert by_name["dds"] == {(os.SCHED_FIFO, RECEIVE_RT_PRIORITY)}, by_name
+        assert by_name["main"] == {(os.SCHED_FIFO, ROLE_RT_PRIORITY["recorder"])}, by_name
+        # the take thread at the role priority; rclpy's own threads started with the
+        # middleware's keep theirs, threads from imports before the set-up (BLAS) may stay
+        # at normal scheduling; none above the receive priority
+        assert (os.SCHED_FIFO, ROLE_RT_PRIORITY["recorder"]) in by_name["other"], by_name
+        assert all(p <= RECEIVE_RT_PRIORITY for _, p in by_name["other"]), by_name
+    finally:
+        assert proc.stop() == 0, proc.output()
