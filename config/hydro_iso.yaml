@@ -27,6 +27,10 @@ plant:
     duration_s: 3.0
     steady_start_s: 1.5
     substeps: 2
+    machine_accel_sensitivity: 1.0
+    machine_accel_noise_m_s2: 0.0
+    machine_accel_bandwidth_hz: 0.0
+    machine_accel_seed: 2
     plant: nonlinear
     mode: realtime
     ground_input: sim
@@ -55,6 +59,9 @@ controller:
     output_limit_v: 10.0
     control_rate_hz: 1000.0
     pinned_limit_s: 0.5
+    damping_gain_v_per_m_s2: 0.0
+    damping_hz: 150.0
+    damping_ratio: 0.7
     accel_sensitivity: 1.0
     accel_noise_m_s2: 0.0
     accel_bandwidth_hz: 0.0
@@ -98,3 +105,32 @@ ground_emulator:
     spin_wait_us: 0.0
     sample_lead_us: 500.0
     ground_bag: ''
+excitation:
+  ros__parameters:
+    mass_kg: 856.0
+    piston_area_m2: 0.000318
+    total_volume_m3: 3.18e-06
+    load_stiffness_n_per_m: 680000000.0
+    friction_n_s_per_m: 25000.0
+    mount_damping_ratio: 0.02
+    bulk_modulus_pa: 1400000000.0
+    flow_gain_m3_per_s_per_a: 0.0974
+    flow_pressure_coeff_m3_per_s_per_pa: 7.15e-11
+    valve_natural_freq_rad_s: 1256.0
+    valve_damping_ratio: 0.48
+    valve_max_current_a: 0.02
+    supply_pressure_pa: 21000000.0
+    cavitation_pressure_pa: -100000.0
+    laminar_pressure_pa: 100000.0
+    stroke_limit_m: 0.0001
+    transducer_v_per_m: 8000.0
+    valve_driver_a_per_v: 0.002
+    valve_input_limit_v: 10.0
+    mode: realtime
+    rate_hz: 1000.0
+    duration_s: 5.0
+    excitation_amplitude_a: 0.0004
+    excitation_f_lo_hz: 2.0
+    excitation_f_hi_hz: 450.0
+    excitation_period_s: 1.0
+    excitation_lines_per_octave: 12.0

@@ -59,7 +59,7 @@ def test_readme_topic_table_qos_is_the_code_s() -> None:
     sample = (qos.sample_writer_qos(), qos.sample_qos())  # (writer, the loop's readers)
     profiles = {"/ground/imu": sample, "/joint_states": sample,
                 "/valve/commands": (qos.command_qos(), None), "/actuator/pressure_a": sample,
-                "/sim/ground": sample, "/sim/machine": sample,
+                "/sim/ground": sample, "/sim/machine": sample, "/machine/imu": sample,
                 "/diagnostics": (qos.diagnostics_qos(), None), "/clock": (qos.clock_qos(), None)}
     text = (PACKAGE_ROOT / "README.md").read_text()
     rows = {}

@@ -295,9 +295,22 @@ class ControllerParams(Validated):
                               "of the command generator (a motion beyond the valve's reach "
                               "saturates it for up to half of each period: 0.1 s at 5 Hz)",
                               0.0, 1e3, lo_open=True)
+    # active damping (hydro_iso.core.damping): band-limited machine-acceleration feedback
+    damping_gain_v_per_m_s2: float = p(0.0, "V/(m/s^2)", "active damping: u_v -= gain * "
+                                       "bandpass(machine acceleration from /machine/imu) "
+                                       "(0 = off, no /machine/imu needed)", -1e3, 1e3)
+    damping_hz: float = p(150.0, "Hz", "active damping: centre of the second-order band-pass "
+                          "on the machine acceleration", 0.0, 1e5, lo_open=True)
+    damping_ratio: float = p(0.7, "1", "active damping: damping ratio of the band-pass (its "
+                             "-3 dB width is 2 x ratio x centre)", 0.01, 100.0)
 
     def check_consistency(self) -> None:
         nyquist = 0.5 * self.control_rate_hz
+        if self.damping_gain_v_per_m_s2 != 0.0 and self.damping_hz >= nyquist:
+            raise ParameterError(
+                f"damping_hz = {self.damping_hz:g} Hz must be below the Nyquist frequency "
+                f"{nyquist:g} Hz of control_rate_hz = {self.control_rate_hz:g} Hz"
+            )
         for name in ("derivative_filter_hz", "notch_hz"):
             value = getattr(self, name)
             if value >= nyquist:
@@ -335,6 +348,26 @@ class SensorParams(Validated):
                                 "interpolated; a longer gap restarts the command generator",
                                 0, 1000)
     seed: int = p(1, "1", "noise seed", 0, 2**31)
+
+
+@dataclass(frozen=True)
+class MachineAccelParams(Validated):
+    """The emulated machine accelerometer (plant node): the ground sensor's model options."""
+
+    machine_accel_sensitivity: float = p(1.0, "1", "machine accelerometer gain error (1 = "
+                                         "ideal)", 0.0, 10.0, lo_open=True)
+    machine_accel_noise_m_s2: float = p(0.0, "m/s^2", "machine accelerometer white noise RMS "
+                                        "per sample", 0.0, 100.0)
+    machine_accel_bandwidth_hz: float = p(0.0, "Hz", "second-order machine accelerometer "
+                                          "bandwidth (0 = ideal)", 0.0, 1e5)
+    machine_accel_seed: int = p(2, "1", "machine accelerometer noise seed", 0, 2**31)
+
+    def sensor(self) -> SensorParams:
+        """As :class:`SensorParams` for :class:`~hydro_iso.core.control.Accelerometer`."""
+        return SensorParams(accel_sensitivity=self.machine_accel_sensitivity,
+                            accel_noise_m_s2=self.machine_accel_noise_m_s2,
+                            accel_bandwidth_hz=self.machine_accel_bandwidth_hz,
+                            seed=self.machine_accel_seed)
 
 
 PLANT_MODELS = ("linear", "nonlinear")
@@ -456,6 +489,24 @@ class GroundNodeParams(Validated):
 
 
 @dataclass(frozen=True)
+class ExcitationNodeParams(Validated):
+    """The excitation node's settings: an open-loop multisine on the valve (all read-only)."""
+
+    mode: str = p("realtime", "", "realtime | lockstep (answers every sample in stamp order)",
+                  choices=RUN_MODES)
+    rate_hz: float = p(1000.0, "Hz", "the plant's sample rate", 1.0, 1e5)
+    duration_s: float = p(5.0, "s", "excite this long, then answer 0 A", 0.0, 1e5, lo_open=True)
+    excitation_amplitude_a: float = p(0.0004, "A", "peak valve current of the multisine",
+                                      0.0, 1.0, lo_open=True)
+    excitation_f_lo_hz: float = p(2.0, "Hz", "lowest line", 0.0, 1e5, lo_open=True)
+    excitation_f_hi_hz: float = p(450.0, "Hz", "highest line", 0.0, 1e5, lo_open=True)
+    excitation_period_s: float = p(1.0, "s", "multisine period (a whole number of samples)",
+                                   0.0, 1e3, lo_open=True)
+    excitation_lines_per_octave: float = p(12.0, "1", "log-spaced lines per octave (0 = every "
+                                           "line of the period)", 0.0, 1e4)
+
+
+@dataclass(frozen=True)
 class ProcessParams(Validated):
     """Scheduling of a loop node's process (read-only; its default depends on the role)."""
 
@@ -486,14 +537,16 @@ CONTROLLER_PLANT_CONSTANTS = ("transducer_v_per_m", "valve_driver_a_per_v", "str
 """The plant parameters the controller needs (its signal chain and the stroke range)."""
 
 NODE_SCHEMA: dict[str, tuple[Group, ...]] = {
-    "plant": (Group(PlantParams), Group(LoopParams), Group(PlantNodeParams),
-              Group(ProcessParams)),
+    "plant": (Group(PlantParams), Group(LoopParams), Group(MachineAccelParams),
+              Group(PlantNodeParams), Group(ProcessParams)),
     "controller": (Group(ControllerParams, writable=True), Group(SensorParams),
                    Group(PlantParams, CONTROLLER_PLANT_CONSTANTS), Group(ControllerNodeParams),
                    Group(ProcessParams)),
     "ground_emulator": (Group(SensorParams), Group(GroundNodeParams), Group(ProcessParams)),
+    "excitation": (Group(PlantParams), Group(ExcitationNodeParams), Group(ProcessParams)),
 }
-"""Every ROS parameter of each loop node (besides rclpy's own ``use_sim_time``), by group.
+"""Every ROS parameter of each node of the loop (and of the excitation node that replaces the
+controller for identification) (besides rclpy's own ``use_sim_time``), by group.
 The writable fields of a writable group stay writable; every other parameter is read-only."""
 
 

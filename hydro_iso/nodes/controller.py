@@ -45,11 +45,14 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
 from hydro_iso.core.command import GROUND_QUEUE_DEPTH, SupervisedController, Supervision
+from hydro_iso.core.damping import enabled as damping_enabled
 from hydro_iso.core.pairing import LockstepController
 from hydro_iso.core.params import (
     ControllerNodeParams,
@@ -106,8 +109,16 @@ class Controller(InputGuard, SchemaNode):
             imu_qos.depth = GROUND_QUEUE_DEPTH
         self.create_subscription(Imu, contract.GROUND_IMU.name, self._on_imu, imu_qos,
                                  raw=True)
+        # active damping: the machine accelerometer of each feedback sample (by stamp)
+        self.damped = self.enabled and damping_enabled(self.ctrl)
+        self._macc_by_stamp: dict[int, float] = {}  # realtime: the newest few
+        self._macc_last: float | None = None  # realtime: the newest, if the sample's is late
+        if self.damped:
+            self.create_subscription(Imu, contract.MACHINE_IMU.name, self._on_machine_imu,
+                                     qos.sample_qos(lockstep), raw=True)
         self.log = SampleLog(CONTROLLER_COLUMNS)
-        self.lockstep = LockstepController()  # lockstep: which sample is answered when
+        # lockstep: which sample is answered when (with damping: once its machine sample is in)
+        self.lockstep = LockstepController(machine=self.damped)
         self._last_stamp: int | None = None
         self.samples = 0
         self.saturations = 0
@@ -130,6 +141,21 @@ class Controller(InputGuard, SchemaNode):
         return self.core
 
     # -- parameters ---------------------------------------------------------------------------
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """The schema's validation, and active damping switched on or off only at start-up
+        (the /machine/imu subscription and the lockstep handshake depend on it)."""
+        result = super()._on_set_parameters(params)
+        damped = getattr(self, "damped", None)  # None while the parameters are declared
+        if not result.successful or damped is None or not self.enabled:
+            return result
+        new = self._candidates(params).get(ControllerParams)
+        if new is not None and damping_enabled(new) != damped:
+            return SetParametersResult(successful=False, reason=(
+                "damping_gain_v_per_m_s2: active damping is switched "
+                f"{'off' if damped else 'on'} only at start-up (it needs /machine/imu); "
+                "restart the controller with the gain in its parameter file"))
+        return result
 
     def _on_gains(self, new: ControllerParams) -> None:
         self.ctrl = new
@@ -170,6 +196,23 @@ class Controller(InputGuard, SchemaNode):
         if self.core.events:
             self._log_events()
 
+    def _on_machine_imu(self, msg: bytes | Imu) -> None:
+        topic = contract.MACHINE_IMU.name
+        try:
+            stamp, accel = (wire.imu_accel(msg) if isinstance(msg, bytes)
+                            else convert.imu_accel(msg))
+        except convert.ConversionError as err:
+            self._reject(topic, str(err))
+            return
+        if self.mode == "lockstep":
+            self.lockstep.machine(stamp, accel)
+            self._drain()
+            return
+        self._macc_by_stamp[stamp] = accel
+        self._macc_last = accel
+        if len(self._macc_by_stamp) > 16:  # realtime: keep the newest few
+            del self._macc_by_stamp[min(self._macc_by_stamp)]
+
     def _on_joint_states(self, msg: bytes | JointState) -> None:
         topic = contract.JOINT_STATES.name
         try:
@@ -193,7 +236,9 @@ class Controller(InputGuard, SchemaNode):
         now = time.time_ns()
         # wakeup: callback start (wall clock) - the sample's stamp (the plant's deadline)
         self.stats.add(now, j.stamp_ns)
-        current = self.core.feedback(j.stamp_ns, j.position, now)
+        # active damping: the machine acceleration of this sample (not there yet: the newest)
+        macc = self._macc_by_stamp.pop(j.stamp_ns, self._macc_last) if self.damped else None
+        current = self.core.feedback(j.stamp_ns, j.position, now, macc)
         if current is None:
             self._reject(topic, f"stale sample ({(now - j.stamp_ns) / 1e6:.0f} ms old)")
         else:
@@ -226,10 +271,10 @@ class Controller(InputGuard, SchemaNode):
     def _drain(self) -> None:
         """Lockstep: process pending feedback samples in stamp order while their ground
         sample is there (the calls of the offline loop, in its order)."""
-        for stamp, accel, stroke, _ in self.lockstep.ready():
+        for stamp, accel, stroke, macc in self.lockstep.ready():
             t0 = time.perf_counter_ns()
             self.core.ground(stamp, accel)
-            current = self.core.feedback(stamp, stroke, stamp)
+            current = self.core.feedback(stamp, stroke, stamp, macc)
             self.core.drain_events()  # lockstep: no faults to report (the offline sequence)
             self._publish_command(stamp, 0.0 if current is None else current, t0)
 

@@ -43,11 +43,12 @@ ROLES = tuple(NODE_SCHEMA)
 
 def node_class(role: str) -> type:
     from hydro_iso.nodes.controller import Controller
+    from hydro_iso.nodes.excitation import Excitation
     from hydro_iso.nodes.ground_emulator import GroundEmulator
     from hydro_iso.nodes.plant import PlantNode
 
     classes: dict[str, type] = {"plant": PlantNode, "controller": Controller,
-                                "ground_emulator": GroundEmulator}
+                                "ground_emulator": GroundEmulator, "excitation": Excitation}
     return classes[role]
 
 
@@ -81,7 +82,11 @@ def everything_document(tmp_path: Path) -> dict[str, Any]:
                 "controller": {"control_rate_hz": 1000.0, "accel_rate_hz": 1000.0,
                                "rt_priority": 0},
                 "ground_emulator": {"accel_rate_hz": 1000.0, "case": "case2", "ground_bag": "",
-                                    "motion_start": "immediate", "rt_priority": 0}}[role]
+                                    "motion_start": "immediate", "rt_priority": 0},
+                # a multisine the node's checks accept: whole samples per period, lines below
+                # Nyquist, current and pressure within what the valve holds
+                "excitation": {"rate_hz": 1000.0, "excitation_period_s": 1.5,
+                               "excitation_f_hi_hz": 400.0, "rt_priority": 0}}[role]
         vals.update(keep)
         for name in ("log_file",):
             if name in vals:
@@ -307,7 +312,7 @@ def test_every_parameter_is_described_and_numbers_have_units() -> None:
 def test_the_issues_integer_parameters_are_integers() -> None:
     """The counts the issue found declared as doubles (``1.0`` in ``ros2 param dump``)."""
     ints = {"seed", "substeps", "gap_fill_samples", "min_subscribers", "ground_frozen_samples",
-            "rt_priority"}
+            "rt_priority", "machine_accel_seed"}
     for role in ROLES:
         for name, (spec, _) in node_specs(role).items():
             assert (spec.kind is int) == (name in ints), (role, name)
