@@ -424,14 +424,6 @@ class RecorderNode(Node):
         self._diag_pub.publish(msg)
 
 
-#: SCHED_FIFO priority of the recorder's middleware threads (receiving datagrams into the
-#: reader queues: a few us per message), just below the plant (30): starved behind the loop
-#: nodes at the recorder's own 20, they lost datagrams that the writers could no longer
-#: retransmit (1 kHz bench at load 6-11: 42088 and 32935 drops at 20, 0 and 43 at 29).  The
-#: take thread, which writes the bag, and the executor stay at the recorder's priority.
-RECEIVE_RT_PRIORITY = 29
-
-
 def _interrupt(signum: int, frame: object) -> None:
     """SIGTERM handler: stop like on Ctrl-C (rclpy installs none for a non-default context)."""
     raise KeyboardInterrupt
@@ -446,8 +438,7 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
     from hydro_iso.nodes.spin import default_rt_priority, set_realtime_priority
 
     priority = default_rt_priority("recorder")
-    receive = RECEIVE_RT_PRIORITY if priority > 0 else 0
-    problem = set_realtime_priority(receive) if receive > 0 else None
+    problem = set_realtime_priority(priority) if priority > 0 else None
     if problem is not None:
         print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
     context = Context()
@@ -458,10 +449,6 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
         print(f"hydro-iso record: {err}")
         context.try_shutdown()
         return 1
-    if problem is None and receive != priority:
-        # the middleware's threads (created above) keep ``receive``; this thread, the take
-        # thread it starts and the executor run at the recorder's own priority
-        set_realtime_priority(priority)
     executor = SingleThreadedExecutor(context=context)  # honours the recorder's callback group
     executor.add_node(node)
     previous = signal.signal(signal.SIGTERM, _interrupt)
