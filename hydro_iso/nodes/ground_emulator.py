@@ -98,9 +98,9 @@ class GroundEmulator(SchemaNode):
         self.accel = Accelerometer(self.sensor, 1.0 / self.rate_hz)
         lockstep = self.mode == "lockstep"
         self._imu_pub = self.create_publisher(Imu, contract.GROUND_IMU.name,
-                                              qos.sample_writer_qos(lockstep))
+                                              qos.sample_qos(lockstep))
         self._ground_pub = self.create_publisher(JointState, contract.SIM_GROUND.name,
-                                                 qos.sample_writer_qos(lockstep))
+                                                 qos.sample_qos(lockstep))
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                                qos.diagnostics_qos())
         self.samples = 0

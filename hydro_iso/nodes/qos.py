@@ -2,8 +2,10 @@
 """QoS of every topic, chosen once (see the README topic table for the reasons).
 
 * Sample streams (``/joint_states``, ``/ground/imu``, ``/sim/*``, pressures): RELIABLE,
-  KEEP_LAST 10 for the readers, KEEP_LAST :data:`SAMPLE_WRITER_DEPTH` (1000) for the realtime
-  writers (what a starved reliable reader can still get retransmitted), VOLATILE.  On one host
+  KEEP_LAST 10, VOLATILE.  (Writers keeping 1000 samples, so that a recorder starved of CPU
+  could get its lost datagrams retransmitted, were tried and taken back: at load 4-6 the loop's
+  isolation in the 1 kHz bench fell to 12.6 and 0.4 % in two of three runs, likely the
+  retransmissions' cost in the plant's SCHED_FIFO middleware threads.)  On one host
   a reliable writer costs no extra latency while nothing is lost, and a recorder gets complete
   series; KEEP_LAST keeps a slow reader from ever blocking the 1 kHz writer (it loses the
   oldest samples instead).  A best-effort reader (e.g. ``ros2 topic echo --qos-reliability
@@ -24,12 +26,6 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 SAMPLE_DEPTH = 10
-#: History of a realtime sample writer [samples]: what a reliable reader that was starved of CPU
-#: (the recorder behind three SCHED_FIFO loop nodes on 2 cores) can still get retransmitted.
-#: With the writers at 10, 1 kHz bench runs at load 8-9 lost 5083 and 420 samples in the
-#: recorder; at 1000 (1 s), 2 and 0.  Costs memory only (~0.2 MB per topic): a KEEP_LAST writer
-#: overwrites its oldest sample, it never blocks.
-SAMPLE_WRITER_DEPTH = 1000
 LOCKSTEP_DEPTH = 1000
 
 
@@ -40,15 +36,6 @@ def sample_qos(lockstep: bool = False) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SAMPLE_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-
-
-def sample_writer_qos(lockstep: bool = False) -> QoSProfile:
-    """Writers of the sample streams: :func:`sample_qos` with a history of
-    :data:`SAMPLE_WRITER_DEPTH` in realtime."""
-    profile = sample_qos(lockstep)
-    if not lockstep:
-        profile.depth = SAMPLE_WRITER_DEPTH
-    return profile
 
 
 def command_qos(lockstep: bool = False) -> QoSProfile:
