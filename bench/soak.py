@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from hydro_iso.config import config_dir
-from hydro_iso.nodes import processes
+from hydro_iso.runner import processes
 
 NODES = ("ground_emulator", "controller", "plant")
 

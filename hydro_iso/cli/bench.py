@@ -382,11 +382,11 @@ def _bag_drops(bag: Path) -> int:
 def _loop_run(mode: str, rate_hz: float, controller: str, seconds: float, domain: int,
               work: Path, record: Path | None = None,
               env: dict[str, str] | None = None) -> Any:
-    """``hydro-iso run case2`` (a :class:`~hydro_iso.cli.run.RunOutcome`); logs kept in
+    """``hydro-iso run case2`` (a :class:`~hydro_iso.runner.closed_loop.RunOutcome`); logs kept in
     ``work``."""
     from dataclasses import replace
 
-    from hydro_iso.cli.run import RunOptions, run_closed_loop
+    from hydro_iso.runner.closed_loop import RunOptions, run_closed_loop
 
     # wall-time limit: start-up alone took 20-30 s with other sessions loading the machine
     limit_s = 90.0 + (seconds * rate_hz / 100.0 if mode == "lockstep" else 2.0 * seconds)

@@ -108,9 +108,10 @@ def _heading(text: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hydro_iso.cli.run import RunOptions, format_outcome, run_closed_loop
+    from hydro_iso.cli.run import format_outcome
     from hydro_iso.config import ConfigError, load_case
     from hydro_iso.core.params import ParameterError
+    from hydro_iso.runner.closed_loop import RunOptions, run_closed_loop
 
     name = Path(args.case).stem
     bag, plots = args.out / name, args.out / "plots"

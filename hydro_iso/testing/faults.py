@@ -3,7 +3,7 @@
 signals or bad messages, the reaction measured from /diagnostics and /valve/commands.
 
 Each scenario starts ground_emulator, controller and plant (realtime, case 2, tuned controller)
-through :mod:`hydro_iso.nodes.processes` on its own ROS domain with localhost-only discovery,
+through :mod:`hydro_iso.runner.processes` on its own ROS domain with localhost-only discovery,
 plus an in-process probe node, injects one fault about ``t_fault_s`` after the first sample and
 returns a :class:`ScenarioResult`: what was injected, what was measured (ms, A, counts) and the
 failures against the stated behaviour.  ``hydro-iso faults`` prints them; test/faults asserts
@@ -28,8 +28,9 @@ from typing import Any
 
 from hydro_iso import contract
 from hydro_iso.config import config_dir
-from hydro_iso.nodes import convert, processes
+from hydro_iso.nodes import convert
 from hydro_iso.nodes.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
+from hydro_iso.runner import processes
 
 PERIOD_MS = 1.0
 FULL_SCALE_A = 0.02

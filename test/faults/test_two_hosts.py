@@ -16,8 +16,8 @@ import pytest
 import yaml
 
 from hydro_iso.config import config_dir
-from hydro_iso.nodes import processes
 from hydro_iso.nodes.runlog import load_log
+from hydro_iso.runner import processes
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -17,9 +17,10 @@ from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
 from hydro_iso.core.params import PlantParams
-from hydro_iso.nodes import convert, processes, qos, spin
+from hydro_iso.nodes import convert, qos, spin
 from hydro_iso.nodes.timing import DeadlineLoop, wall_offset_ns
 from hydro_iso.nodes.watchdog import CommandHold
+from hydro_iso.runner import processes
 from hydro_iso.testing.plant_contract import ContractConfig, check_plant_contract
 
 pytestmark = pytest.mark.ros

@@ -22,10 +22,11 @@ from typing import Any
 import pytest
 
 from hydro_iso import contract
-from hydro_iso.cli.run import RunOptions, RunOutcome, run_closed_loop
 from hydro_iso.config import load_case, load_controller, load_settings
 from hydro_iso.core.loop import simulate, summarize
-from hydro_iso.nodes import convert, processes
+from hydro_iso.nodes import convert
+from hydro_iso.runner import processes
+from hydro_iso.runner.closed_loop import RunOptions, RunOutcome, run_closed_loop
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -19,10 +19,10 @@ import numpy as np
 import pytest
 
 from hydro_iso.bag.ground import RecordedGroundError, load_recorded_ground
-from hydro_iso.cli.run import RunOptions, RunOutcome, run_closed_loop
 from hydro_iso.config import load_case, load_controller, load_settings
 from hydro_iso.core.loop import simulate, summarize
 from hydro_iso.core.recorded import RecordedGround
+from hydro_iso.runner.closed_loop import RunOptions, RunOutcome, run_closed_loop
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 _DOMAINS = itertools.cycle(range(160 + (os.getpid() % 4) * 5, 180))

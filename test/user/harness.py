@@ -47,7 +47,7 @@ from hydro_iso.bag.signals import load_signals
 from hydro_iso.config import load_case, load_settings, read_yaml, ros_parameters
 from hydro_iso.core.loop import SimResult, simulate
 from hydro_iso.core.params import ControllerParams
-from hydro_iso.nodes import processes
+from hydro_iso.runner import processes
 
 REPO = Path(__file__).resolve().parents[2]
 README = REPO / "README.md"

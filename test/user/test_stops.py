@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from hydro_iso.nodes import processes
+from hydro_iso.runner import processes
 
 from .harness import LOOP_NODES, README_ENV, log_problems, readme_commands, user_env, wait_for_text
 
