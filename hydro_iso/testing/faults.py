@@ -6,95 +6,69 @@ Each scenario starts ground_emulator, controller and plant (realtime, case 2, tu
 through :mod:`hydro_iso.runner.processes` on its own ROS domain with localhost-only discovery,
 plus an in-process probe node, injects one fault about ``t_fault_s`` after the first sample and
 returns a :class:`ScenarioResult`: what was injected, what was measured (ms, A, counts) and the
-failures against the stated behaviour.  ``hydro-iso faults`` prints them; test/faults asserts
-them.  Times come from CLOCK_MONOTONIC, which the plant's watchdog also uses (same host).
+failures against the stated behaviour.  The processes and the probe are
+:mod:`hydro_iso.testing.loop`, the readings of logs and bags :mod:`hydro_iso.testing.evidence`,
+the full disk :mod:`hydro_iso.testing.disk`; this module injects and judges.  ``hydro-iso
+faults`` prints them; test/faults asserts them.  Times come from CLOCK_MONOTONIC, which the
+plant's watchdog also uses (same host).
 """
 
 from __future__ import annotations
 
-import errno
 import math
-import os
 import re
 import signal
-import subprocess
-import threading
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager, suppress
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from hydro_iso import contract
-from hydro_iso.config import config_dir
 from hydro_iso.nodes import convert
 from hydro_iso.nodes.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
-from hydro_iso.runner import processes
+from hydro_iso.testing.disk import fill_disk, small_tmpfs
+from hydro_iso.testing.evidence import (
+    FULL_SCALE_A,
+    LOOP_TOPICS,
+    PERIOD_MS,
+    bag_per_topic,
+    delivery,
+    isolation_pct,
+    logged_commands,
+    logged_trip_after,
+    ms,
+    num,
+    plant_samples,
+    resumed_after,
+    saturated_fraction,
+    trip_after,
+    wall_ns,
+)
+from hydro_iso.testing.loop import RESTART_TIMEOUT_S, Loop, running_loop, start_recorder
 
-PERIOD_MS = 1.0
-FULL_SCALE_A = 0.02
 RAMP_S = WATCHDOG_RAMP_S  # the plant's defaults (watchdog_timeout_s, watchdog_ramp_s)
+
+
 TIMEOUT_S = WATCHDOG_TIMEOUT_S
+
+
 #: restart scenarios: judged over the first commands after the restart, and the isolation
 #: (1 - RMS machine / RMS passive machine, same logged ground) over a 1 s window starting
 #: RECOVERY_S after the restarted node's first command, against a reference window
 RESTART_COMMANDS = 300
+
+
 MAX_SATURATED_FRACTION = 0.05
+
+
 RECOVERY_S = 0.5
+
+
 ISOLATION_WINDOW_S = 1.0
+
+
 ISOLATION_TOLERANCE_PCT = 5.0  # points below the reference window (as issue 9's acceptance)
-PROBE_RT_PRIORITY = 20  # below the nodes' SCHED_FIFO 26-30 (nodes.spin.ROLE_RT_PRIORITY)
-STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of the loop's nodes before SIGTERM/SIGKILL
-RESTART_TIMEOUT_S = 60.0  # a (re)started node's imports alone took 10-20 s at load 15-20
-
-
-def _trip_after(obs: Observation, since_ns: int, until_ns: int | None = None
-                ) -> dict[str, float]:
-    """The plant's first watchdog trip after ``since_ns`` from its /diagnostics: tripped_at,
-    safe_at [monotonic ns], current at the trip [A], delay after the last command [ns]."""
-    rows = [v for t, lvl, v in obs.diag("plant", since_ns)
-            if int(v.get("watchdog_tripped_at_ns", "0") or 0) > since_ns]
-    if not rows:
-        return {}
-    first = rows[0]["watchdog_tripped_at_ns"]
-    same = [v for v in rows if v["watchdog_tripped_at_ns"] == first]
-    safe = next((int(v["watchdog_safe_at_ns"]) for v in same
-                 if int(v.get("watchdog_safe_at_ns", "0") or 0) > 0), 0)
-    return {"tripped_at_ns": float(first), "safe_at_ns": float(safe),
-            "current_a": _num(same[0], "watchdog_current_at_trip_a"),
-            "after_command_ns": _num(same[0], "watchdog_trip_after_command_ns")}
-
-
-def _logged_trip_after(work: Path, since_ns: int) -> dict[str, float]:
-    """The first watchdog trip after ``since_ns`` from the plant's log (its CommandHold events,
-    lossless, unlike the probe's view of /diagnostics on a loaded machine): tripped_at,
-    safe_at, resumed_at [monotonic ns], current at the trip and resumption step [A], delay
-    after the last command [ns]; {} without a log or such a trip."""
-    from hydro_iso.nodes.runlog import load_log
-
-    path = work / "plant.npz"
-    if not path.exists():
-        return {}
-    _, meta = load_log(path)
-    for e in meta.get("watchdog_events", []):
-        if e["tripped_at_ns"] > since_ns:
-            return {"tripped_at_ns": float(e["tripped_at_ns"]),
-                    "safe_at_ns": float(e["safe_at_ns"]) if e["safe_at_ns"] else math.nan,
-                    "current_a": float(e["current_a"]),
-                    "after_command_ns": float(e["after_command_ns"]),
-                    "resumed_at_ns": float(e["resumed_at_ns"]) if e["resumed_at_ns"]
-                    else math.nan, "resume_step_a": float(e["resume_step_a"])}
-    return {}
-
-
-def _resumed_after(obs: Observation, since_ns: int) -> tuple[float, float]:
-    """(resumed_at [monotonic ns], current step [A]) of the first resumption after since."""
-    for _, _, v in obs.diag("plant", since_ns):
-        at = int(v.get("watchdog_resumed_at_ns", "0") or 0)
-        if at > since_ns:
-            return float(at), _num(v, "watchdog_resume_step_a")
-    return math.nan, math.nan
 
 
 @dataclass(frozen=True)
@@ -116,255 +90,9 @@ class ScenarioResult:
                 "measured": self.measured, "ok": self.ok, "failures": list(self.failures)}
 
 
-@dataclass
-class Observation:
-    """What the probe saw (monotonic ns)."""
-
-    commands: list[tuple[int, float]] = field(default_factory=list)
-    feedback: list[int] = field(default_factory=list)
-    diagnostics: list[tuple[int, str, int, dict[str, str]]] = field(default_factory=list)
-    lock: threading.Lock = field(default_factory=threading.Lock)
-
-    def diag(self, node: str, since_ns: int = 0) -> list[tuple[int, int, dict[str, str]]]:
-        with self.lock:
-            return [(t, lvl, v) for t, name, lvl, v in self.diagnostics
-                    if name.startswith(f"{node}:") and t >= since_ns]
-
-    def latest(self, node: str) -> dict[str, str]:
-        rows = self.diag(node)
-        return rows[-1][2] if rows else {}
-
-    def first_level(self, node: str, level: int, since_ns: int) -> int | None:
-        for t, lvl, _ in self.diag(node, since_ns):
-            if lvl >= level:
-                return t
-        return None
-
-
-class Loop:
-    """The three node processes and a probe (see :func:`running_loop`)."""
-
-    def __init__(self, work: Path, domain_id: int, extra_params: dict[str, dict[str, Any]]
-                 ) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.experimental.events_executor import EventsExecutor
-        from rclpy.node import Node
-
-        self.work = work
-        # scheduling (SCHED_FIFO by role) and transport are the node processes' own choice,
-        # as under ros2 run and hydro-iso run
-        self.env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id),
-                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.obs = Observation()
-        self.node = Node("fault_probe", context=self.ctx)
-        self._make_probe()
-        self.executor = EventsExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name="probe", daemon=True)
-        self._thread.start()
-        overlay = work / "faults.yaml"
-        import yaml
-
-        params: dict[str, dict[str, Any]] = {
-            "ground_emulator": {"case": "case2", "duration_s": 600.0},
-            "plant": {"min_subscribers": 3, "start_delay_s": 0.3,
-                      "log_file": str(work / "plant.npz")},
-            "controller": {"log_file": str(work / "controller.npz")},
-        }
-        for node, values in extra_params.items():
-            params.setdefault(node, {}).update(values)
-        overlay.write_text(yaml.safe_dump(
-            {n: {"ros__parameters": v} for n, v in params.items() if v}))
-        self.ros_args = ["--ros-args", "--params-file", str(config_dir() / "hydro_iso.yaml"),
-                         "--params-file", str(config_dir() / "controllers" / "tuned.yaml"),
-                         "--params-file", str(overlay)]
-        self.procs: dict[str, processes.NodeProcess] = {}
-        for name in ("ground_emulator", "controller", "plant"):
-            self.start(name)
-
-    def start(self, name: str) -> processes.NodeProcess:
-        p = processes.start(name, [*processes.executable(f"hydro_iso_{name}"), *self.ros_args],
-                            self.work, self.env)
-        self.procs[name] = p
-        return p
-
-    def _make_probe(self) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
-        from sensor_msgs.msg import Imu, JointState
-        from std_msgs.msg import Float64MultiArray
-
-        from hydro_iso.nodes import qos
-
-        obs = self.obs
-
-        def on_cmd(msg: Float64MultiArray) -> None:
-            if not (msg.layout.dim and "@" in msg.layout.dim[0].label):
-                return  # not the controller's (e.g. this probe's injected ones)
-            with obs.lock:
-                obs.commands.append((time.monotonic_ns(), float(msg.data[0]) if msg.data
-                                     else math.nan))
-
-        def on_js(msg: JointState) -> None:
-            with obs.lock:
-                obs.feedback.append(time.monotonic_ns())
-
-        def on_diag(msg: DiagnosticArray) -> None:
-            now = time.monotonic_ns()
-            with obs.lock:
-                for s in msg.status:
-                    obs.diagnostics.append((now, s.name, ord(s.level),
-                                            {kv.key: kv.value for kv in s.values}))
-
-        n = self.node
-        n.create_subscription(Float64MultiArray, contract.VALVE_COMMANDS.name, on_cmd,
-                              qos.command_qos())
-        n.create_subscription(JointState, contract.JOINT_STATES.name, on_js, qos.sample_qos())
-        n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, on_diag,
-                              qos.diagnostics_qos())
-        self.bad_cmd = n.create_publisher(Float64MultiArray, contract.VALVE_COMMANDS.name,
-                                          qos.command_qos())
-        self.bad_imu = n.create_publisher(Imu, contract.GROUND_IMU.name, qos.sample_qos())
-        self.bad_js = n.create_publisher(JointState, contract.JOINT_STATES.name,
-                                         qos.sample_qos())
-
-    def _spin(self) -> None:
-        # the probe must keep up with the loop's reports on a loaded machine: this thread
-        # (only) runs SCHED_FIFO below the loop's nodes, where permitted
-        with suppress(OSError, AttributeError):
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PROBE_RT_PRIORITY))
-        while not self._stop.is_set() and self.ctx.ok():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def wait_running(self, timeout_s: float = RESTART_TIMEOUT_S) -> int:
-        """Monotonic ns of the first feedback sample; raises RuntimeError on a timeout."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            dead = [p for p in self.procs.values() if not p.running()]
-            if dead:
-                raise RuntimeError(f"{dead[0].name} exited: {dead[0].output()}")
-            with self.obs.lock:
-                if len(self.obs.feedback) > 10:
-                    return self.obs.feedback[0]
-            time.sleep(0.05)
-        raise RuntimeError("the loop did not start")
-
-    def close(self) -> dict[str, int]:
-        # a clean stop (summary, log written) took 5-10 s at load 15-20: escalate later
-        codes = processes.stop_all(list(self.procs.values()), int_timeout_s=STOP_TIMEOUT_S)
-        self._stop.set()
-        self._thread.join(timeout=5.0)
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.ctx.try_shutdown()
-        return codes
-
-
-@contextmanager
-def running_loop(work: Path, domain_id: int,
-                 extra_params: dict[str, dict[str, Any]] | None = None) -> Iterator[Loop]:
-    """The loop running (first sample seen); stopped afterwards."""
-    work.mkdir(parents=True, exist_ok=True)
-    loop = Loop(work, domain_id, extra_params or {})
-    try:
-        loop.wait_running()
-        yield loop
-    finally:
-        loop.close()
-
-
-def _ms(a: int | None, b: int | None) -> float:
-    return (a - b) / 1e6 if a and b else math.nan
-
-
-def _num(values: dict[str, str], key: str) -> float:
-    try:
-        return float(values.get(key, "nan"))
-    except ValueError:
-        return math.nan
-
-
 def _check(failures: list[str], ok: bool, text: str) -> None:
     if not ok:
         failures.append(text)
-
-
-def _saturated_fraction(commands: list[float]) -> float:
-    """Share of ``commands`` [A] at the valve's full scale (the controller's output limit)."""
-    if not commands:
-        return math.nan
-    return sum(abs(c) >= FULL_SCALE_A * (1 - 1e-9) for c in commands) / len(commands)
-
-
-def _wall_ns(monotonic_ns: int) -> int:
-    """The wall-clock time (the samples' stamps) of a CLOCK_MONOTONIC instant (same host)."""
-    return monotonic_ns + time.time_ns() - time.monotonic_ns()
-
-
-def _passive_machine_m(log: dict[str, Any], kind: str) -> Any:
-    """The machine motion [m] the passive mount (valve at 0 A) would have had on the ground
-    the plant logged, from rest at its first sample: the reference for isolation."""
-    import numpy as np
-
-    from hydro_iso.config import load_settings
-    from hydro_iso.core.loop import make_plant
-    from hydro_iso.core.plant import GroundSample
-
-    settings = load_settings()
-    plant = make_plant(kind, settings.plant, 1e-3 * PERIOD_MS,  # type: ignore[arg-type]
-                       round(settings.loop.substeps))
-    gx, gv, ga = (log[c].tolist() for c in ("ground_m", "ground_velocity_m_s",
-                                             "ground_accel_m_s2"))
-    ground = [GroundSample(*g) for g in zip(gx, gv, ga, strict=True)]
-    out = np.empty(len(ground))
-    if not ground:
-        return out
-    state = plant.initial_state(ground[0])
-    out[0] = plant.output(state).x_machine_m
-    for k in range(1, len(ground)):
-        state = plant.step(state, 0.0, ground[k - 1], ground[k])
-        out[k] = plant.output(state).x_machine_m
-    return out
-
-
-def _isolation_pct(work: Path, windows_wall_ns: list[tuple[int, int]]) -> list[float]:
-    """Isolation [%] over each window (wall-clock stamps) of the plant's log: 100 (1 - RMS
-    machine / RMS passive machine), means removed, as :func:`hydro_iso.core.loop.summarize`
-    but on a window; NaN for a window with fewer than 100 samples."""
-    import numpy as np
-
-    from hydro_iso.nodes.runlog import load_log
-
-    log, meta = load_log(work / "plant.npz")
-    passive = _passive_machine_m(log, str(meta.get("plant", "linear")))
-    stamps, machine = log["stamp_ns"], log["machine_m"]
-    out = []
-    for a, b in windows_wall_ns:
-        w = (stamps >= a) & (stamps < b)
-        if w.sum() < 100:
-            out.append(math.nan)
-            continue
-        rc, ru = float(np.std(machine[w])), float(np.std(passive[w]))
-        out.append(100.0 * (1.0 - rc / ru) if ru > 0 else math.nan)
-    return out
-
-
-def _logged_commands(work: Path, from_wall_ns: int) -> tuple[list[float], int | None]:
-    """(valve currents [A] the controller computed for the samples stamped at or after
-    ``from_wall_ns``, in order; the stamp of the first) from its log (lossless, unlike the
-    probe's KEEP_LAST 1 subscription on a loaded machine)."""
-    from hydro_iso.nodes.runlog import load_log
-
-    path = work / "controller.npz"
-    if not path.exists():
-        return [], None
-    log, _ = load_log(path)
-    keep = log["stamp_ns"] >= from_wall_ns
-    stamps = log["stamp_ns"][keep]
-    return log["current_a"][keep].tolist(), (int(stamps[0]) if stamps.size else None)
 
 
 def _judge_restart(f: list[str], m: dict[str, float], what: str) -> None:
@@ -397,29 +125,29 @@ def controller_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
         ctrl.popen.send_signal(signal.SIGCONT)
         time.sleep(1.0)
         diag = loop.obs.latest("plant")
-        trip = _trip_after(loop.obs, t_stop)
-        resumed, step = _resumed_after(loop.obs, t_cont)
+        trip = trip_after(loop.obs, t_stop)
+        resumed, step = resumed_after(loop.obs, t_cont)
         t_error = loop.obs.first_level("plant", 2, t_stop)
         with loop.obs.lock:
             before = [c for t, c in loop.obs.commands if t < t_stop]
         codes = loop.close()
-    logged = _logged_trip_after(work, t_stop)
+    logged = logged_trip_after(work, t_stop)
     if logged:  # the plant's own record; the probe may miss reports on a loaded machine
         trip = logged
         resumed, step = logged["resumed_at_ns"], logged["resume_step_a"]
-    after, _ = _logged_commands(work, _wall_ns(t_cont))  # samples stamped after SIGCONT
+    after, _ = logged_commands(work, wall_ns(t_cont))  # samples stamped after SIGCONT
     m = {
         "detect_after_last_command_ms": trip.get("after_command_ns", math.nan) / 1e6,
         "detect_after_sigstop_ms": (trip.get("tripped_at_ns", math.nan) - t_stop) / 1e6,
         "safe_state_after_sigstop_ms": (trip.get("safe_at_ns", math.nan) - t_stop) / 1e6,
         "current_at_detection_a": trip.get("current_a", math.nan),
-        "diagnostics_error_after_sigstop_ms": _ms(t_error, t_stop),
+        "diagnostics_error_after_sigstop_ms": ms(t_error, t_stop),
         "recovery_after_sigcont_ms": (resumed - t_cont) / 1e6,
         "current_step_at_resumption_a": step,
         "last_command_before_a": before[-1] if before else math.nan,
         "commands_after_resumption": float(len(after)),
-        "saturated_fraction_first_300_after": _saturated_fraction(after[:RESTART_COMMANDS]),
-        "watchdog_trips_total": _num(diag, "watchdog_trips"),
+        "saturated_fraction_first_300_after": saturated_fraction(after[:RESTART_COMMANDS]),
+        "watchdog_trips_total": num(diag, "watchdog_trips"),
     }
     f: list[str] = []
     # the timeout runs from the first sample after the last command (<= 1 period later) and
@@ -464,12 +192,12 @@ def controller_killed(work: Path, domain_id: int, t_fault_s: float = 1.0) -> Sce
         time.sleep(1.0)
         while time.monotonic() < deadline:
             diag = loop.obs.latest("plant")
-            if (_num(diag, "valve_current_a") == 0.0
+            if (num(diag, "valve_current_a") == 0.0
                     and int(diag.get("watchdog_safe_at_ns", "0") or 0) > t_kill):
                 break
             time.sleep(0.05)
         diag = loop.obs.latest("plant")
-        trip = _trip_after(loop.obs, t_kill)
+        trip = trip_after(loop.obs, t_kill)
         with loop.obs.lock:
             feedback_after = sum(1 for t in loop.obs.feedback
                                  if t > t_kill + round(2e9 * (TIMEOUT_S + RAMP_S)))
@@ -478,14 +206,14 @@ def controller_killed(work: Path, domain_id: int, t_fault_s: float = 1.0) -> Sce
         loop.close()
     window_s = (last_fb - t_kill) / 1e9 - 2 * (TIMEOUT_S + RAMP_S)
     feedback_rate = feedback_after / window_s if window_s > 0.3 else math.nan
-    trip = _logged_trip_after(work, t_kill) or trip
-    current_now = _num(diag, "valve_current_a")
+    trip = logged_trip_after(work, t_kill) or trip
+    current_now = num(diag, "valve_current_a")
     if (work / "plant.npz").exists():  # the plant's own record of its samples (lossless)
         from hydro_iso.nodes.runlog import load_log
 
         log, _ = load_log(work / "plant.npz")
         st = log["stamp_ns"]
-        late = st > _wall_ns(t_kill) + round(2e9 * (TIMEOUT_S + RAMP_S))
+        late = st > wall_ns(t_kill) + round(2e9 * (TIMEOUT_S + RAMP_S))
         if late.sum() > 1:
             feedback_rate = (late.sum() - 1) / ((st[late][-1] - st[late][0]) / 1e9)
         current_now = float(log["current_a"][-1]) if st.size else current_now
@@ -495,7 +223,7 @@ def controller_killed(work: Path, domain_id: int, t_fault_s: float = 1.0) -> Sce
         "safe_state_after_kill_ms": (trip.get("safe_at_ns", math.nan) - t_kill) / 1e6,
         "current_at_detection_a": trip.get("current_a", math.nan),
         "valve_current_now_a": current_now,
-        "diagnostics_error_after_kill_ms": _ms(t_error, t_kill),
+        "diagnostics_error_after_kill_ms": ms(t_error, t_kill),
         "feedback_rate_after_safe_state_hz": feedback_rate,
     }
     f: list[str] = []
@@ -537,23 +265,23 @@ def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 2.5,
                     1e9 * max(after_s, RECOVERY_S + ISOLATION_WINDOW_S) + 1e8):
                 break
             time.sleep(0.05)
-        trip = _trip_after(loop.obs, t_kill)
+        trip = trip_after(loop.obs, t_kill)
         with loop.obs.lock:
             before = [c for t, c in loop.obs.commands if t < t_kill][-RESTART_COMMANDS:]
         codes = loop.close()
-    trip = _logged_trip_after(work, t_kill) or trip
-    wall_kill = _wall_ns(t_kill)
-    after, wall_first = _logged_commands(work, _wall_ns(t_restart))  # the new controller's
+    trip = logged_trip_after(work, t_kill) or trip
+    wall_kill = wall_ns(t_kill)
+    after, wall_first = logged_commands(work, wall_ns(t_restart))  # the new controller's
     s1 = round(1e9 * ISOLATION_WINDOW_S)
     w0 = (wall_first or 0) + round(1e9 * RECOVERY_S)
-    iso_ref, iso_after = _isolation_pct(work, [(wall_kill - s1, wall_kill), (w0, w0 + s1)])
+    iso_ref, iso_after = isolation_pct(work, [(wall_kill - s1, wall_kill), (w0, w0 + s1)])
     m = {
         "safe_state_after_kill_ms": (trip.get("safe_at_ns", math.nan) - t_kill) / 1e6,
-        "first_command_after_start_ms": _ms(first, t_restart),
+        "first_command_after_start_ms": ms(first, t_restart),
         "first_command_after_restart_a": after[0] if after else math.nan,
         "commands_after_restart": float(len(after)),
-        "saturated_fraction_300_before_kill": _saturated_fraction(before),
-        "saturated_fraction_first_300": _saturated_fraction(after[:RESTART_COMMANDS]),
+        "saturated_fraction_300_before_kill": saturated_fraction(before),
+        "saturated_fraction_first_300": saturated_fraction(after[:RESTART_COMMANDS]),
         "isolation_reference_pct": iso_ref,
         "isolation_after_restart_pct": iso_after,
     }
@@ -606,12 +334,12 @@ def ground_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
     t_back = next((t for t, lvl, v in rows if t > t_cont and v.get("ground_fault") == "none"),
                   None)
     m = {
-        "warn_after_sigstop_ms": _ms(t_warn, t_stop),
-        "recovered_after_sigcont_ms": _ms(t_back, t_cont),
+        "warn_after_sigstop_ms": ms(t_warn, t_stop),
+        "recovered_after_sigcont_ms": ms(t_back, t_cont),
         "max_command_step_before_fault_v": float(normal.max()) if normal.size else math.nan,
         "max_command_step_during_fault_v": float(during.max()) if during.size else math.nan,
         "max_command_0.3_s_after_fault_v": float(late.max()) if late.size else math.nan,
-        "ground_faults": _num(rows[-1][2], "ground_faults") if rows else math.nan,
+        "ground_faults": num(rows[-1][2], "ground_faults") if rows else math.nan,
     }
     f: list[str] = []
     _check(f, not math.isnan(m["warn_after_sigstop_ms"]), "no ground fault reported")
@@ -645,8 +373,8 @@ def ground_frozen(work: Path, domain_id: int, t_fault_s: float = 1.0,
         rows = _controller_rows(loop, t_stop)
         codes = loop.close()
     t_frozen = next((t for t, lvl, v in rows if v.get("ground_fault") == "frozen"), None)
-    m = {"frozen_reported_after_ms": _ms(t_frozen, t_stop),
-         "ground_faults": _num(rows[-1][2], "ground_faults") if rows else math.nan}
+    m = {"frozen_reported_after_ms": ms(t_frozen, t_stop),
+         "ground_faults": num(rows[-1][2], "ground_faults") if rows else math.nan}
     f: list[str] = []
     _check(f, t_frozen is not None, "frozen sensor not reported")
     _check(f, all(c == 0 for c in codes.values()), f"exit codes {codes}")
@@ -694,21 +422,21 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
 
     plant_log, _ = load_log(work / "plant.npz")  # the new plant's (the killed one wrote none)
     stamp0 = int(plant_log["stamp_ns"][0]) if plant_log["stamp_ns"].size else 0
-    after, wall_first = _logged_commands(work, stamp0)  # answering the new plant's samples
+    after, wall_first = logged_commands(work, stamp0)  # answering the new plant's samples
     w0 = (wall_first or 0) + round(1e9 * RECOVERY_S)
     s1 = round(1e9 * ISOLATION_WINDOW_S)
     ref0 = stamp0 + round(1e9 * (after_s - ISOLATION_WINDOW_S))
-    iso_after, iso_ref = _isolation_pct(work, [(w0, w0 + s1), (ref0, ref0 + s1)])
+    iso_after, iso_ref = isolation_pct(work, [(w0, w0 + s1), (ref0, ref0 + s1)])
     m = {
-        "controller_error_after_kill_ms": _ms(t_err, t_kill),
+        "controller_error_after_kill_ms": ms(t_err, t_kill),
         "feedback_lost_reported": float(lost),
         "controller_sample_counts_while_dead": float(len(samples_during)),
-        "first_feedback_after_start_ms": _ms(first_fb, t_restart),
+        "first_feedback_after_start_ms": ms(first_fb, t_restart),
         "first_command_after_restart_a": after[0] if after else math.nan,
-        "saturated_fraction_300_before_kill": _saturated_fraction(before),
-        "saturated_fraction_first_300": _saturated_fraction(after[:RESTART_COMMANDS]),
+        "saturated_fraction_300_before_kill": saturated_fraction(before),
+        "saturated_fraction_first_300": saturated_fraction(after[:RESTART_COMMANDS]),
         "commands_after_restart": float(len(after)),
-        "plant_dropped_commands": _num(plant_diag, f"bad_messages{contract.VALVE_COMMANDS.name}")
+        "plant_dropped_commands": num(plant_diag, f"bad_messages{contract.VALVE_COMMANDS.name}")
         if f"bad_messages{contract.VALVE_COMMANDS.name}" in plant_diag else 0.0,
         "isolation_after_restart_pct": iso_after,
         "isolation_reference_pct": iso_ref,
@@ -728,25 +456,6 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
         f"at full scale; isolation over [{RECOVERY_S:g}, {RECOVERY_S + ISOLATION_WINDOW_S:g}]"
         f" s after the first command within {ISOLATION_TOLERANCE_PCT:g} points of "
         f"[{after_s - ISOLATION_WINDOW_S:g}, {after_s:g}] s", m, tuple(f))
-
-
-def _delivery(work: Path, from_wall_ns: int, to_wall_ns: int) -> tuple[float, float, float]:
-    """Over [from, to] (wall-clock stamps): (plant samples published, the share the controller
-    answered (its log: lossless), the share of those answers that reached the plant (its log's
-    latency column) - i.e. how much of the loop's own traffic the KEEP_LAST queues delivered)."""
-    import numpy as np
-
-    from hydro_iso.nodes.runlog import load_log
-
-    plant, _ = load_log(work / "plant.npz")
-    ctrl, _ = load_log(work / "controller.npz")
-    ps = plant["stamp_ns"]
-    w = (ps >= from_wall_ns) & (ps <= to_wall_ns)
-    samples = float(w.sum())
-    cs = ctrl["stamp_ns"]
-    answered = float(((cs >= from_wall_ns) & (cs <= to_wall_ns)).sum())
-    reached = float(np.isfinite(plant["latency_ns"][w]).sum())
-    return samples, answered / max(samples, 1.0), reached / max(answered, 1.0)
 
 
 def bad_messages(work: Path, domain_id: int, t_fault_s: float = 1.0,
@@ -781,15 +490,15 @@ def bad_messages(work: Path, domain_id: int, t_fault_s: float = 1.0,
             late = [c for t, c in loop.obs.commands if t > t0]
         warn = loop.obs.first_level("controller", 1, t0)
         codes = loop.close()
-    w0, w1 = _wall_ns(t0), _wall_ns(t1)
-    samples, answered, reached = _delivery(work, w0, w1)
+    w0, w1 = wall_ns(t0), wall_ns(t1)
+    samples, answered, reached = delivery(work, w0, w1)
     plant_log, _ = load_log(work / "plant.npz")
     ctrl_log, _ = load_log(work / "controller.npz")
     after = ctrl_log["stamp_ns"] > w0
     currents = plant_log["current_a"][plant_log["stamp_ns"] > w0]
     m = {"sent_per_topic": float(n), "burst_s": (t1 - t0) / 1e9,
-         "plant_bad_messages": _num(plant, "bad_messages"),
-         "controller_bad_messages": _num(ctrl, "bad_messages"),
+         "plant_bad_messages": num(plant, "bad_messages"),
+         "controller_bad_messages": num(ctrl, "bad_messages"),
          "loop_samples_during_burst": samples,
          "controller_answered_share": answered, "commands_reaching_plant_share": reached,
          "non_finite_controller_commands": float(
@@ -798,7 +507,7 @@ def bad_messages(work: Path, domain_id: int, t_fault_s: float = 1.0,
          "max_abs_valve_current_a": float(np.abs(currents).max()) if currents.size
          else math.nan,
          "controller_commands_meanwhile": float(after.sum()),
-         "controller_warn_after_ms": _ms(warn, t0)}
+         "controller_warn_after_ms": ms(warn, t0)}
     f: list[str] = []
     # /valve/commands is KEEP_LAST 1: a command overwritten before the plant takes it is
     # never received; half of what its queue delivers of the controller's own (the bad ones
@@ -824,63 +533,18 @@ def bad_messages(work: Path, domain_id: int, t_fault_s: float = 1.0,
                           "out-of-range current at the valve; the loop runs on", m, tuple(f))
 
 
-# -- recorder faults -------------------------------------------------------------------------
-
-LOOP_TOPICS: dict[str, float] = {  # the loop's 1 kHz topics: name -> publish rate [Hz]
-    t: 1e3 / PERIOD_MS for t in (
-        contract.GROUND_IMU.name, contract.JOINT_STATES.name, contract.VALVE_COMMANDS.name,
-        "/actuator/pressure_a", "/actuator/pressure_b", "/sim/ground", "/sim/machine")
-}
 FLUSH_INTERVAL_S = 0.5  # the recorder's default --flush-interval
+
+
 POLL_PERIOD_S = 0.002  # the recorder's take-thread poll period (RecorderConfig)
+
+
 #: a kill during a flush also loses the chunk being written: measured up to 14 ms beyond the
 #: flush interval; allowed: one poll period + 48 ms of chunk writing
 LOSS_MARGIN_S = POLL_PERIOD_S + 0.048
+
+
 _STORED = re.compile(r"(\d+) of (\d+) messages reached the disk")
-
-
-def start_recorder(loop: Loop, bag: Path, *args: str, timeout_s: float = RESTART_TIMEOUT_S
-                   ) -> processes.NodeProcess:
-    """Start ``hydro_iso_recorder BAG ARGS`` (all topics) on the loop's domain and wait until
-    it records every loop topic; raises RuntimeError otherwise."""
-    p = processes.start("recorder", [*processes.executable("hydro_iso_recorder"), str(bag),
-                                     *args], loop.work, loop.env)
-    loop.procs["recorder"] = p
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        out = p.output(100_000)
-        if all(f"recording {t} [" in out for t in LOOP_TOPICS):
-            return p
-        if not p.running():
-            break
-        time.sleep(0.05)
-    raise RuntimeError(f"the recorder did not subscribe to the loop topics: {p.output()}")
-
-
-def _bag_per_topic(bag: Path) -> dict[str, tuple[int, int, int, int]]:
-    """topic -> (messages, first log time, last log time, sequence gaps) of a readable bag."""
-    from hydro_iso.bag.reader import BagReader
-
-    out: dict[str, list[int]] = {}
-    with BagReader(bag) as reader:
-        for m in reader.messages(LOOP_TOPICS, ordered=False):
-            row = out.setdefault(m.topic, [0, m.log_time_ns, m.log_time_ns, 0, m.sequence])
-            row[0] += 1
-            row[1] = min(row[1], m.log_time_ns)
-            row[2] = max(row[2], m.log_time_ns)
-            if row[0] > 1 and m.sequence != row[4] + 1:
-                row[3] += 1
-            row[4] = m.sequence
-    return {k: (v[0], v[1], v[2], v[3]) for k, v in out.items()}
-
-
-def _plant_samples(work: Path, from_ns: int, to_ns: int, node: str = "plant") -> int:
-    """Samples the plant (or controller) logged with stamps in [from_ns, to_ns] (wall ns)."""
-    from hydro_iso.nodes.runlog import load_log
-
-    log, _ = load_log(work / f"{node}.npz")
-    stamps = log["stamp_ns"]
-    return int(((stamps >= from_ns) & (stamps <= to_ns)).sum())
 
 
 def recorder_killed(work: Path, domain_id: int, t_fault_s: float = 1.5) -> ScenarioResult:
@@ -898,12 +562,12 @@ def recorder_killed(work: Path, domain_id: int, t_fault_s: float = 1.5) -> Scena
         time.sleep(1.1)
         codes = loop.close()
     s1 = 1_000_000_000  # plant samples in the second before and after the kill (its log)
-    rate_before = float(_plant_samples(work, t_kill_wall - s1, t_kill_wall - 1))
-    rate_after = float(_plant_samples(work, t_kill_wall, t_kill_wall + s1 - 1))
+    rate_before = float(plant_samples(work, t_kill_wall - s1, t_kill_wall - 1))
+    rate_after = float(plant_samples(work, t_kill_wall, t_kill_wall + s1 - 1))
     killed_code = codes.pop("recorder", 0)
     finalised = (bag / "metadata.yaml").exists()
     report = recover(bag)
-    per_topic = _bag_per_topic(bag)
+    per_topic = bag_per_topic(bag)
     m: dict[str, float] = {"flush_interval_s": FLUSH_INTERVAL_S,
                            "recovered_messages_total": float(report.messages)}
     worst_s = 0.0
@@ -914,7 +578,7 @@ def recorder_killed(work: Path, domain_id: int, t_fault_s: float = 1.5) -> Scena
             m[f"{topic}_saved"] = 0.0
             worst_s = math.inf
             continue
-        sent = (_plant_samples(work, first - 1_000_000, t_kill_wall)
+        sent = (plant_samples(work, first - 1_000_000, t_kill_wall)
                 if topic == contract.JOINT_STATES.name
                 else round((t_kill_wall - first) / 1e9 * rate) + 1)
         lost_s = (t_kill_wall - last) / 1e9
@@ -947,40 +611,6 @@ def recorder_killed(work: Path, domain_id: int, t_fault_s: float = 1.5) -> Scena
         "topic, no gap before the cut, the loop runs on at its rate", m, tuple(f))
 
 
-@contextmanager
-def small_tmpfs(path: Path, size: str = "4m") -> Iterator[Path]:
-    """Mount a ``size`` tmpfs on ``path`` (needs root); unmounted afterwards.
-
-    Raises:
-        RuntimeError: mounting failed (not root, no mount permission in this container).
-    """
-    path.mkdir(parents=True, exist_ok=True)
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
-                          capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        raise RuntimeError(f"cannot mount a tmpfs on {path} (needs root): "
-                           f"{(done.stderr or done.stdout).strip()}")
-    try:
-        yield path
-    finally:
-        subprocess.run(["umount", "-l", str(path)], capture_output=True, check=False)
-
-
-def fill_disk(directory: Path, name: str = "filler") -> int:
-    """Write ``directory/name`` until the file system is full (ENOSPC); returns its bytes."""
-    block = b"\0" * 65536
-    written = 0
-    with open(directory / name, "wb", buffering=0) as f:
-        while True:
-            try:
-                n = f.write(block)
-            except OSError as err:
-                if err.errno != errno.ENOSPC:
-                    raise
-                return written
-            written += n or 0
-
-
 def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioResult:
     """Fill the recorder's file system (a 4 MiB tmpfs) ``t_fault_s`` after it started
     recording the running loop; the recorder must report and exit, the loop run on."""
@@ -1000,9 +630,9 @@ def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioRes
             t_error = loop.obs.first_level("recorder", 2, t_full)
             codes = loop.close()
         s1 = 1_000_000_000  # samples in the second before the fill and after the exit (logs)
-        rate_before = float(_plant_samples(work, t_full_wall - s1, t_full_wall - 1))
-        rate_after = float(_plant_samples(work, t_exit_wall, t_exit_wall + s1 - 1))
-        commands_after = _plant_samples(work, t_exit_wall, t_exit_wall + s1 - 1, "controller")
+        rate_before = float(plant_samples(work, t_full_wall - s1, t_full_wall - 1))
+        rate_after = float(plant_samples(work, t_exit_wall, t_exit_wall + s1 - 1))
+        commands_after = plant_samples(work, t_exit_wall, t_exit_wall + s1 - 1, "controller")
         codes.pop("recorder", None)
         out = rec.output(20_000)
         stored = _STORED.search(out)
@@ -1016,11 +646,11 @@ def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioRes
             recover_full = str(err)
         (disk / "filler").unlink()
         report = recover(bag)
-        per_topic = _bag_per_topic(bag)
+        per_topic = bag_per_topic(bag)
     m = {
         "recorder_exit_code": float(code) if code is not None else math.nan,
         "time_to_stop_ms": (t_exit - t_full) / 1e6,
-        "diagnostics_error_after_full_ms": _ms(t_error, t_full),
+        "diagnostics_error_after_full_ms": ms(t_error, t_full),
         "messages_written": float(written),
         "messages_on_disk": float(on_disk),
         "messages_lost": float(written - on_disk),

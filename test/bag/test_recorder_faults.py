@@ -24,7 +24,7 @@ from hydro_iso.bag.errors import BagWriteError
 from hydro_iso.bag.reader import BagReader
 from hydro_iso.bag.recovery import recover
 from hydro_iso.bag.writer import BagStorageError, BagWriter, TopicSpec, WriterOptions
-from hydro_iso.testing.faults import fill_disk, small_tmpfs
+from hydro_iso.testing.disk import fill_disk, small_tmpfs
 
 from .conftest import Wait
 

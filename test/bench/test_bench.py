@@ -113,7 +113,7 @@ def test_baseline_lost_nothing_and_offline_matches_radau(quick_bench: dict[str, 
 
 
 def test_every_target_is_reported(quick_bench: dict[str, Any]) -> None:
-    from hydro_iso.cli.bench import TARGETS
+    from hydro_iso.bench.sections import TARGETS
 
     targets = quick_bench["targets"]
     assert [t["figure"] for t in targets] == [f"{t.section}.{t.key}" for t in TARGETS]
@@ -128,7 +128,7 @@ def test_steady_window_is_on_the_sample_grid(tmp_path: Any) -> None:
     the bench puts the machine velocity back on the grid of the steady window (no ROS)."""
     import numpy as np
 
-    from hydro_iso.cli.bench import _steady_machine_velocity
+    from hydro_iso.bench.sections import _steady_machine_velocity
     from hydro_iso.nodes.runlog import PLANT_COLUMNS, SampleLog
 
     rate = 1000.0
