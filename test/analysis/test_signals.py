@@ -14,7 +14,7 @@ from hydro_iso.bag.signals import SignalsError, load_signals
 
 from .synthetic_bags import TYPESTORE, Run, write_run
 
-DATA = Path(__file__).parent / "data" / "rosbag2_jazzy"
+DATA = Path(__file__).resolve().parents[1] / "data" / "interop"  # real rosbag2 bags
 RUN = Run(duration_s=0.5)
 
 # A QoS list in metadata.yaml as real rosbag2 writes it; the rosbags writer leaves the MCAP
