@@ -38,20 +38,11 @@ from mcap.reader import McapReader, make_reader
 from mcap.records import Channel, ChunkIndex, Schema
 
 from hydro_iso.bag import cdr
-from hydro_iso.bag.errors import BagReadError, BagSchemaError
+from hydro_iso.bag.errors import MAYBE_DAMAGE, BagReadError, BagSchemaError, is_damage
 from hydro_iso.bag.metadata import METADATA_FILE, BagMetadata, read_metadata
 from hydro_iso.bag.qos import Qos, profiles_from_yaml
 from hydro_iso.bag.sqlite import Db3File
 
-try:
-    from zstandard import ZstdError
-except ImportError:  # pragma: no cover - mcap installs zstandard
-    ZstdError = McapError  # type: ignore[assignment,misc]
-
-# What a damaged MCAP can raise inside the mcap library, zstandard or lz4 (RuntimeError).
-_DAMAGE: Final = (McapError, ValueError, EOFError, struct.error, OSError, KeyError, IndexError,
-                  AttributeError, TypeError, RuntimeError, AssertionError, OverflowError,
-                  MemoryError, ZstdError)
 _RECOVER_HINT: Final = "run `hydro-iso bag recover <bag dir>` if the recorder was killed"
 _MAX_CHUNK_BYTES: Final = 1 << 30
 _CHUNK_HEAD: Final = struct.Struct("<BQQQQIi")  # opcode, length, start, end, size, crc, len
@@ -127,7 +118,9 @@ class _McapFile:
             raise BagReadError(path, "storage file is missing") from err
         except IsADirectoryError as err:
             raise BagReadError(path, "is a directory, not an MCAP file") from err
-        except _DAMAGE as err:
+        except MAYBE_DAMAGE as err:
+            if not is_damage(err):
+                raise
             raise BagReadError(
                 path, f"cannot read the MCAP file: truncated or corrupt ({type(err).__name__}: "
                 f"{err}); {_RECOVER_HINT}"
@@ -220,7 +213,9 @@ class _McapFile:
                 raise McapError(f"chunk has {len(data)} bytes, its header says {size}")
             if self.validate_crcs and crc and zlib.crc32(data) != crc:
                 raise McapError("chunk CRC mismatch")
-        except _DAMAGE as err:
+        except MAYBE_DAMAGE as err:
+            if not is_damage(err):
+                raise
             raise BagReadError(
                 path, f"corrupt chunk at byte {ci.chunk_start_offset} ({type(err).__name__}: "
                 f"{err})"
@@ -267,7 +262,9 @@ class _McapFile:
             ):
                 yield BagMessage(channel.topic, m.log_time, m.publish_time, m.sequence, m.data,
                                  self.path)
-        except _DAMAGE as err:
+        except MAYBE_DAMAGE as err:
+            if not is_damage(err):
+                raise
             raise BagReadError(self.path, f"corrupt data ({type(err).__name__}: {err})") from err
 
 

@@ -18,20 +18,18 @@ from __future__ import annotations
 
 import os
 import re
-import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
-from hydro_iso.bag.errors import BagReadError, BagWriteError
+from hydro_iso.bag.errors import MAYBE_DAMAGE, BagReadError, BagWriteError, is_damage
 from hydro_iso.bag.metadata import (
     METADATA_FILE,
     NO_MESSAGES_START_NS,
@@ -46,8 +44,6 @@ from hydro_iso.bag.writer import LIBRARY, METADATA_RECORD, PROFILE
 
 PARTIAL_SUFFIX: Final = ".partial"
 _INDEX = re.compile(r"_(\d+)\.mcap$")
-# What a damaged MCAP can raise while being read record by record.
-_DAMAGE: Final = (McapError, ValueError, EOFError, struct.error, OSError, KeyError, IndexError)
 
 
 @dataclass(frozen=True)
@@ -124,7 +120,9 @@ def _scan(path: Path, topics: dict[str, _TopicAcc]) -> _FileScan:
     try:
         with open(path, "rb") as f:
             summary = make_reader(f).get_summary()
-    except _DAMAGE:
+    except MAYBE_DAMAGE as err:
+        if not is_damage(err):
+            raise
         summary = None
     if summary is not None and summary.statistics is not None:
         stats = summary.statistics
@@ -150,7 +148,9 @@ def _scan(path: Path, topics: dict[str, _TopicAcc]) -> _FileScan:
                 scan.count += 1
                 scan.first_ns = min(scan.first_ns, rec.log_time)
                 scan.last_ns = max(scan.last_ns, rec.log_time)
-    except _DAMAGE as err:
+    except MAYBE_DAMAGE as err:
+        if not is_damage(err):
+            raise
         scan.problem = f"cut off or damaged ({type(err).__name__}: {err})"
     return scan
 
@@ -184,8 +184,10 @@ def _rewrite(path: Path, serialized_metadata: str) -> Path:
                     writer.add_message(
                         cid, rec.log_time, rec.data, rec.publish_time, rec.sequence
                     )
-        except _DAMAGE:
-            pass  # _scan saw the same damage; everything before it is written
+        except MAYBE_DAMAGE as err:
+            if not is_damage(err):
+                raise
+            # _scan saw the same damage; everything before it is written
         writer.add_metadata(METADATA_RECORD, {"serialized_metadata": serialized_metadata})
         writer.finish()  # type: ignore[no-untyped-call]
     return tmp
