@@ -10,7 +10,8 @@ The reference is the uncontrolled machine motion when it is available (same grou
 controller off: the paper's Figs. 6-7 compare against it), else the ground motion.  100 %
 means a still machine, 0 % as much motion as the reference, negative values amplification.
 Phase does not enter: a machine moving at 20 % of the reference amplitude, in or out of phase,
-is 80 % isolated.
+is 80 % isolated.  The formula itself is :mod:`hydro_iso.core.isolation` (one definition, also
+used by the offline summary); this module adds the window, the checks and the reference label.
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ import numpy as np
 import numpy.typing as npt
 
 from hydro_iso.analysis.series import FloatArray, SeriesError
+from hydro_iso.core.isolation import ac_rms, isolation_pct_from_rms
+
+__all__ = ["Isolation", "ac_rms", "isolation", "isolation_pct"]
 
 
 @dataclass(frozen=True)
@@ -52,12 +56,6 @@ class Isolation:
             "t_start_s": self.t_start_s,
             "n_samples": self.n_samples,
         }
-
-
-def ac_rms(x: npt.ArrayLike) -> float:
-    """RMS of ``x`` after removing its mean (same unit as ``x``)."""
-    a = np.asarray(x, dtype=np.float64)
-    return float(np.sqrt(np.mean((a - a.mean()) ** 2)))
 
 
 def isolation(
@@ -96,7 +94,7 @@ def isolation(
     if rms_r == 0.0:
         raise SeriesError("the reference motion has zero RMS in the window")
     return Isolation(
-        isolation_pct=100.0 * (1.0 - rms_c / rms_r), rms_controlled_m=rms_c,
+        isolation_pct=isolation_pct_from_rms(rms_c, rms_r), rms_controlled_m=rms_c,
         rms_reference_m=rms_r, reference=reference, t_start_s=float(t_start_s), n_samples=n,
     )
 

@@ -28,6 +28,7 @@ from hydro_iso.core.command import (
 from hydro_iso.core.control import PID, Accelerometer
 from hydro_iso.core.ground import GroundMotion
 from hydro_iso.core.injection import Fault, FaultPlan
+from hydro_iso.core.isolation import ac_rms, isolation_pct_from_rms
 from hydro_iso.core.params import (
     ControllerParams,
     PlantParams,
@@ -254,11 +255,6 @@ class Summary:
         return asdict(self)
 
 
-def rms(x: FloatArray) -> float:
-    x = np.asarray(x, dtype=float)
-    return float(np.sqrt(np.mean((x - x.mean()) ** 2))) if x.size else math.nan
-
-
 def summarize(run: SimResult, passive: SimResult, plant: PlantParams, steady_start_s: float
               ) -> Summary:
     """Isolation = 100 (1 - RMS(controlled machine) / RMS(uncontrolled machine)) over the
@@ -269,12 +265,12 @@ def summarize(run: SimResult, passive: SimResult, plant: PlantParams, steady_sta
     limit (more motion than passive while the valve is saturated over half the time).
     """
     w = run.t_s >= steady_start_s
-    rc, ru = rms(run.machine_m[w]), rms(passive.machine_m[w])
+    rc, ru = ac_rms(run.machine_m[w]), ac_rms(passive.machine_m[w])
     finite = bool(np.all(np.isfinite(run.machine_m)))
     # stable: finite, and the machine motion does not grow over the steady window
     half = int(w.sum()) // 2
     tail = run.machine_m[w]
-    growing = half > 10 and rms(tail[half:]) > 2.0 * rms(tail[:half]) + 1e-12
+    growing = half > 10 and ac_rms(tail[half:]) > 2.0 * ac_rms(tail[:half]) + 1e-12
     at_stop = run.at_end_stop[w] > 0.5
     cur_lim = plant.valve_input_limit_v * plant.valve_driver_a_per_v
     sat = {
@@ -291,7 +287,7 @@ def summarize(run: SimResult, passive: SimResult, plant: PlantParams, steady_sta
               and not (rc > ru and sat["current"] > 0.5))
     return Summary(
         # no isolation figure for an unstable loop (NaN; the RMS figures stay)
-        isolation_pct=100.0 * (1.0 - rc / ru) if ru > 0 and stable else math.nan,
+        isolation_pct=isolation_pct_from_rms(rc, ru) if stable else math.nan,
         rms_controlled_m=rc, rms_uncontrolled_m=ru,
         max_stroke_m=float(np.max(np.abs(run.stroke_m))),
         max_current_a=float(np.max(np.abs(run.current_a))),

@@ -152,8 +152,7 @@ def isolation_pct(work: Path, windows_wall_ns: list[tuple[int, int]]) -> list[fl
     """Isolation [%] over each window (wall-clock stamps) of the plant's log: 100 (1 - RMS
     machine / RMS passive machine), means removed, as :func:`hydro_iso.core.loop.summarize`
     but on a window; NaN for a window with fewer than 100 samples."""
-    import numpy as np
-
+    from hydro_iso.core.isolation import ac_rms, isolation_pct_from_rms
     from hydro_iso.nodes.runlog import load_log
 
     log, meta = load_log(work / "plant.npz")
@@ -165,8 +164,7 @@ def isolation_pct(work: Path, windows_wall_ns: list[tuple[int, int]]) -> list[fl
         if w.sum() < 100:
             out.append(math.nan)
             continue
-        rc, ru = float(np.std(machine[w])), float(np.std(passive[w]))
-        out.append(100.0 * (1.0 - rc / ru) if ru > 0 else math.nan)
+        out.append(isolation_pct_from_rms(ac_rms(machine[w]), ac_rms(passive[w])))
     return out
 
 
