@@ -37,6 +37,22 @@ TOPICS = ("/bench_wire/js_obj", "/bench_wire/js_raw", "/bench_wire/imu_obj",
           "/bench_wire/imu_raw")
 
 
+
+def _imu_object_read(msg: Any) -> tuple[int, float]:
+    """The object path the nodes no longer take: the checks of wire.imu_accel on the fields."""
+    from hydro_iso.nodes import convert
+
+    return (convert.from_time(msg.header.stamp), convert.checked(
+        "linear_acceleration.z", msg.linear_acceleration.z, convert.LIMITS.accel_m_s2))
+
+
+def _joint_object_read(msg: Any) -> Any:
+    """The object path of wire.joint_values: the same checks on the message's fields."""
+    from hydro_iso.nodes import convert
+
+    return convert.joint_from_fields("actuator", msg.name, msg.position, msg.velocity,
+                                     msg.effort, lambda: convert.from_time(msg.header.stamp))
+
 def _qos() -> Any:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -73,7 +89,7 @@ def subscriber(seconds: float) -> dict[str, Any]:
             if isinstance(msg, bytes):
                 if "imu" in topic:
                     t0 = time.perf_counter_ns()
-                    convert.imu_accel(deserialize_message(msg, Imu))
+                    _imu_object_read(deserialize_message(msg, Imu))
                     t1 = time.perf_counter_ns()
                     stamp, _ = wire.imu_accel(msg)
                     t2 = time.perf_counter_ns()
@@ -81,7 +97,7 @@ def subscriber(seconds: float) -> dict[str, Any]:
                     dec["imu_raw"].append((t2 - t1) / 1e3)
                 else:
                     t0 = time.perf_counter_ns()
-                    convert.joint_values(deserialize_message(msg, JointState), "actuator")
+                    _joint_object_read(deserialize_message(msg, JointState))
                     t1 = time.perf_counter_ns()
                     stamp = wire.joint_values(msg, "actuator").stamp_ns
                     t2 = time.perf_counter_ns()
@@ -174,10 +190,10 @@ def in_process(number: int = 20000) -> dict[str, float]:
         "js_encode": lambda: wire.actuator_bytes(1, out),
         "imu_build_serialize": lambda: serialize_message(convert.imu_msg(1, 9.81)),
         "imu_encode": lambda: wire.imu_bytes(1, 9.81),
-        "js_deserialize_convert": lambda: convert.joint_values(
-            deserialize_message(js, JointState), "actuator"),
+        "js_deserialize_convert": lambda: _joint_object_read(
+            deserialize_message(js, JointState)),
         "js_wire_read": lambda: wire.joint_values(js, "actuator"),
-        "imu_deserialize_convert": lambda: convert.imu_accel(deserialize_message(imu, Imu)),
+        "imu_deserialize_convert": lambda: _imu_object_read(deserialize_message(imu, Imu)),
         "imu_wire_read": lambda: wire.imu_accel(imu),
     }
     return {k: min(timeit.repeat(f, number=number, repeat=5)) / number * 1e6

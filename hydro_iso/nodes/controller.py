@@ -162,11 +162,10 @@ class Controller(InputGuard, SchemaNode):
                     f"{self.max_stamp_skew_s:g} s)")
         return ""
 
-    def _on_imu(self, msg: bytes | Imu) -> None:
+    def _on_imu(self, msg: bytes) -> None:
         topic = contract.GROUND_IMU.name
         try:
-            stamp, accel = (wire.imu_accel(msg) if isinstance(msg, bytes)
-                            else convert.imu_accel(msg))
+            stamp, accel = wire.imu_accel(msg)
         except convert.ConversionError as err:
             self._reject(topic, str(err))
             return
@@ -184,11 +183,10 @@ class Controller(InputGuard, SchemaNode):
         if self.core.events:
             self._log_events()
 
-    def _on_joint_states(self, msg: bytes | JointState) -> None:
+    def _on_joint_states(self, msg: bytes) -> None:
         topic = contract.JOINT_STATES.name
         try:
-            j = (wire.joint_values(msg, contract.ACTUATOR_JOINT) if isinstance(msg, bytes)
-                 else convert.joint_values(msg, contract.ACTUATOR_JOINT))
+            j = wire.joint_values(msg, contract.ACTUATOR_JOINT)
         except convert.ConversionError as err:
             self._reject(topic, str(err))
             return

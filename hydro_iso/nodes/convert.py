@@ -1,20 +1,25 @@
-"""Message <-> value conversion for every topic of :mod:`hydro_iso.contract`, in one place.
+"""Message objects for every topic of :mod:`hydro_iso.contract`, and the contract's checks.
 
-Nodes never touch message fields directly: they call these functions.  Times are int
-nanoseconds (``stamp_ns``); all other values are SI as in the contract.
+The nodes publish and subscribe serialized CDR (:mod:`hydro_iso.nodes.wire`: one encoder and one
+reader per message on the production path).  This module builds the same messages as rclpy
+objects, for the tools that publish typed messages (the fault scenarios' bad messages, the plant
+contract checker's commands) and as the reference the tests compare the wire bytes with; and it
+holds the checks the wire readers apply (:func:`checked`, :func:`joint_from_fields`,
+:class:`Limits`).  Times are int nanoseconds (``stamp_ns``); all other values are SI as in the
+contract.
 
 The valve command carries, besides ``data = [current A]``, the stamp of the ``/joint_states``
 sample it was computed from in ``layout.dim[0].label = "actuator@<stamp_ns>"``.  A plain
 forward-command controller ignores the layout; the plant uses it to pair commands with samples
 in lockstep and to measure the end-to-end control latency in realtime.
 
-The readers (``imu_accel``, ``joint_values``, ``ground_sample``, ``command_value``) validate
-what the topic contract promises and raise :class:`ConversionError` otherwise: non-finite
-values, array lengths that do not match the joint names (JointState: ``position`` as long as
-``name``; ``velocity`` / ``effort`` empty or as long), an invalid stamp (``nanosec >= 1e9``,
-negative) and magnitudes no sensor of this machine can produce (:class:`Limits`: e.g. a stroke
-of more than 10 mm where the actuator has 100 um).  Stamps against the node's clock (from the
-past / future) are checked by the nodes, which know their clock.
+The readers validate what the topic contract promises and raise :class:`ConversionError`
+otherwise: non-finite values, array lengths that do not match the joint names (JointState:
+``position`` as long as ``name``; ``velocity`` / ``effort`` empty or as long), an invalid stamp
+(``nanosec >= 1e9``, negative) and magnitudes no sensor of this machine can produce
+(:class:`Limits`: e.g. a stroke of more than 10 mm where the actuator has 100 um).  Stamps
+against the node's clock (from the past / future) are checked by the nodes, which know their
+clock.
 """
 
 from __future__ import annotations
@@ -85,13 +90,6 @@ def from_time(stamp: Time) -> int:
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
-def checked_stamp(stamp: Time) -> int:
-    """As :func:`from_time`, but raises :class:`ConversionError` for an invalid stamp."""
-    if not 0 <= int(stamp.nanosec) < NS_PER_S or int(stamp.sec) < 0:
-        raise ConversionError(f"invalid stamp sec={stamp.sec} nanosec={stamp.nanosec}")
-    return from_time(stamp)
-
-
 def checked(what: str, value: float, limit: float) -> float:
     """``value`` if finite and ``|value| <= limit``; raises :class:`ConversionError`."""
     v = float(value)
@@ -106,10 +104,6 @@ def clock_msg(stamp_ns: int) -> Clock:
     return Clock(clock=to_time(stamp_ns))
 
 
-def clock_ns(msg: Clock) -> int:
-    return from_time(msg.clock)
-
-
 def imu_msg(stamp_ns: int, accel_m_s2: float, frame_id: str = "ground") -> Imu:
     """``/ground/imu``: vertical acceleration [m/s^2]; no orientation, no angular rate."""
     msg = Imu()
@@ -119,13 +113,6 @@ def imu_msg(stamp_ns: int, accel_m_s2: float, frame_id: str = "ground") -> Imu:
     msg.orientation_covariance[0] = -1.0
     msg.angular_velocity_covariance[0] = -1.0
     return msg
-
-
-def imu_accel(msg: Imu, limits: Limits = LIMITS) -> tuple[int, float]:
-    """(stamp [ns], vertical acceleration [m/s^2]) of an ``/ground/imu`` message; raises
-    :class:`ConversionError` for an invalid stamp or a non-finite / absurd acceleration."""
-    return (checked_stamp(msg.header.stamp),
-            checked("linear_acceleration.z", msg.linear_acceleration.z, limits.accel_m_s2))
 
 
 def joint_msg(stamp_ns: int, joint: str, position: float, velocity: float,
@@ -138,20 +125,6 @@ def joint_msg(stamp_ns: int, joint: str, position: float, velocity: float,
     msg.velocity = [float(velocity)]
     msg.effort = [float(effort)]
     return msg
-
-
-def joint_values(msg: JointState, joint: str, limits: tuple[float, float, float] | None = None
-                 ) -> Joint:
-    """The values of ``joint`` in a JointState; raises :class:`ConversionError`.
-
-    Args:
-        msg: the message.
-        joint: the joint name to read.
-        limits: largest plausible |position|, |velocity|, |effort| (default: the actuator's
-            from :data:`LIMITS`).
-    """
-    return joint_from_fields(joint, msg.name, msg.position, msg.velocity, msg.effort,
-                             lambda: checked_stamp(msg.header.stamp), limits)
 
 
 def joint_from_fields(joint: str, name: Sequence[str], position: Sequence[float],
@@ -197,13 +170,6 @@ def ground_msg(stamp_ns: int, g: GroundSample) -> JointState:
     return joint_msg(stamp_ns, contract.GROUND_JOINT, g.x_m, g.v_m_s, g.a_m_s2)
 
 
-def ground_sample(msg: JointState) -> tuple[int, GroundSample]:
-    """(stamp [ns], ground sample) of a ``/sim/ground`` message."""
-    j = joint_values(msg, contract.GROUND_JOINT,
-                     (LIMITS.ground_m, LIMITS.velocity_m_s, LIMITS.accel_m_s2))
-    return j.stamp_ns, GroundSample(j.position, j.velocity, j.effort)
-
-
 def pressure_msg(stamp_ns: int, pressure_pa: float, frame_id: str) -> FluidPressure:
     """``/actuator/pressure_a|b``: chamber pressure [Pa, gauge]."""
     msg = FluidPressure()
@@ -211,10 +177,6 @@ def pressure_msg(stamp_ns: int, pressure_pa: float, frame_id: str) -> FluidPress
     msg.header.frame_id = frame_id
     msg.fluid_pressure = float(pressure_pa)
     return msg
-
-
-def pressure_value(msg: FluidPressure) -> tuple[int, float]:
-    return from_time(msg.header.stamp), float(msg.fluid_pressure)
 
 
 def command_msg(current_a: float, answers_stamp_ns: int | None = None) -> Float64MultiArray:
@@ -227,17 +189,3 @@ def command_msg(current_a: float, answers_stamp_ns: int | None = None) -> Float6
     return msg
 
 
-def command_value(msg: Float64MultiArray, limits: Limits = LIMITS) -> Command:
-    """The current [A] and answered stamp of a ``/valve/commands`` message; raises
-    :class:`ConversionError` unless ``data`` holds exactly one finite, plausible current."""
-    if len(msg.data) < 1:
-        raise ConversionError("valve command with an empty data array")
-    if len(msg.data) != 1:
-        raise ConversionError(f"valve command with {len(msg.data)} values (expected 1)")
-    current = checked("current", msg.data[0], limits.current_a)
-    stamp: int | None = None
-    if msg.layout.dim:
-        _, sep, tail = msg.layout.dim[0].label.partition("@")
-        if sep and tail.isdigit():
-            stamp = int(tail)
-    return Command(current, stamp)

@@ -340,11 +340,10 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
 
     # -- inputs -------------------------------------------------------------------------------
 
-    def _on_command(self, msg: bytes | Float64MultiArray) -> None:
+    def _on_command(self, msg: bytes) -> None:
         now = time.perf_counter_ns()
         try:
-            cmd = (wire.command_value(msg) if isinstance(msg, bytes)
-                   else convert.command_value(msg))
+            cmd = wire.command_value(msg)
         except convert.ConversionError as err:
             self._reject(contract.VALVE_COMMANDS.name, str(err))
             return
@@ -371,13 +370,12 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                         self._latency_ns.setdefault(row, latency)
                 self._latency_window.append(latency / 1e3)
 
-    def _on_ground(self, msg: bytes | JointState) -> None:
+    def _on_ground(self, msg: bytes) -> None:
         if self.ground_input == "none":
             return
         topic = contract.SIM_GROUND.name
         try:
-            stamp, g = (wire.ground_sample(msg) if isinstance(msg, bytes)
-                        else convert.ground_sample(msg))
+            stamp, g = wire.ground_sample(msg)
         except convert.ConversionError as err:
             self._reject(topic, str(err))
             return
@@ -531,10 +529,9 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                 return
             self._report_lockstep()
 
-    def _on_recorder_progress(self, msg: bytes | Clock) -> None:
+    def _on_recorder_progress(self, msg: bytes) -> None:
         try:
-            self._recorded_ns = (wire.clock_ns(msg) if isinstance(msg, bytes)
-                                 else convert.from_time(msg.clock))
+            self._recorded_ns = wire.clock_ns(msg)
         except convert.ConversionError as err:
             self._reject(contract.RECORDER_PROGRESS.name, str(err))
             return

@@ -1,4 +1,4 @@
-"""Serialized (CDR) twins of :mod:`hydro_iso.nodes.convert` for the 1 kHz topics.
+"""The codec of the nodes' topics: serialized (CDR) messages built and read in one place.
 
 In rclpy 7.1.6 building a message object and ``publish(msg)`` costs 38-76 us per call and
 converting a received message to Python 19-44 us; ``publish(raw_bytes)`` and
@@ -21,7 +21,7 @@ topic                    encoder                           reader
 The bytes equal rmw_fastrtps' ``serialize_message`` of the :mod:`convert` message (same length;
 alignment padding, which rmw_fastrtps leaves uninitialised, is zero here), so raw publishing is
 invisible on the wire: plain subscribers and the recorder get the same messages.  The readers
-apply :mod:`convert`'s checks with the same results and error texts and raise
+apply the contract's checks (:mod:`convert`'s ``checked`` / ``joint_from_fields``) and raise
 :class:`~hydro_iso.nodes.convert.ConversionError`; bytes that are no valid CDR of the type
 (truncated, another encapsulation, absurd lengths) raise its subclass :class:`WireError`, so a
 callback's ``except convert.ConversionError`` covers both.  Times are int nanoseconds.
@@ -88,7 +88,8 @@ def _decoded(decoder: Callable[[bytes], _F], what: str, data: bytes) -> _F:
 
 
 def _checked_stamp(data: bytes) -> int:
-    """As :func:`convert.checked_stamp` on the serialized header (valid CDR already checked)."""
+    """Int ns of the serialized header stamp; raises :class:`ConversionError` for a negative
+    ``sec`` or ``nanosec >= 1e9`` (valid CDR already checked)."""
     sec, nanosec = cdr.stamp_parts(data)
     if not 0 <= nanosec < NS_PER_S or sec < 0:
         raise ConversionError(f"invalid stamp sec={sec} nanosec={nanosec}")
@@ -170,7 +171,8 @@ def clock_bytes(stamp_ns: int) -> bytes:
 
 def imu_accel(data: bytes, limits: Limits = LIMITS) -> tuple[int, float]:
     """(stamp [ns], vertical acceleration [m/s^2]) of serialized ``/ground/imu``, checked as
-    :func:`convert.imu_accel`; raises :class:`ConversionError` (:class:`WireError`)."""
+    the contract says (invalid stamp, non-finite or absurd acceleration); raises
+    :class:`ConversionError` (:class:`WireError`)."""
     f = _decoded(cdr.decode_imu, contract.GROUND_IMU.type, data)
     return (_checked_stamp(data),
             checked("linear_acceleration.z", f.linear_acceleration[2], limits.accel_m_s2))
@@ -179,7 +181,7 @@ def imu_accel(data: bytes, limits: Limits = LIMITS) -> tuple[int, float]:
 def joint_values(data: bytes, joint: str, limits: tuple[float, float, float] | None = None
                  ) -> Joint:
     """The values of ``joint`` in a serialized JointState, checked as
-    :func:`convert.joint_values`; raises :class:`ConversionError` (:class:`WireError`).
+    :func:`convert.joint_from_fields`; raises :class:`ConversionError` (:class:`WireError`).
 
     Args:
         data: the CDR bytes.
@@ -207,7 +209,8 @@ def pressure_value(data: bytes) -> tuple[int, float]:
 
 def command_value(data: bytes, limits: Limits = LIMITS) -> Command:
     """The current [A] and answered stamp of a serialized ``/valve/commands`` message, checked
-    as :func:`convert.command_value`; raises :class:`ConversionError` (:class:`WireError`)."""
+    unless ``data`` holds exactly one finite, plausible current; raises
+    :class:`ConversionError` (:class:`WireError`)."""
     f = _decoded(cdr.decode_float64_multi_array, contract.VALVE_COMMANDS.type, data)
     if len(f.data) < 1:
         raise ConversionError("valve command with an empty data array")

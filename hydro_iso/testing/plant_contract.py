@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
-from hydro_iso.nodes import convert, qos
+from hydro_iso.nodes import convert, qos, wire
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ class PlantContractChecker(Node):
         self._pub = self.create_publisher(Float64MultiArray, config.commands_topic,
                                           qos.command_qos())
         self.create_subscription(JointState, config.joint_states_topic, self._on_sample,
-                                 qos.sample_qos())
+                                 qos.sample_qos(), raw=True)
         self.phase = "wait"
         self._phase_t0 = 0.0
         self._rx: dict[str, list[tuple[float, float]]] = {"zero": [], "step": [], "stop": []}
@@ -103,11 +103,11 @@ class PlantContractChecker(Node):
         if text not in self.failures and len(self.failures) < 20:
             self.failures.append(text)
 
-    def _on_sample(self, msg: JointState) -> None:
+    def _on_sample(self, msg: bytes) -> None:
         now = time.monotonic()
         cfg = self.config
         try:
-            j = convert.joint_values(msg, cfg.joint)
+            j = wire.joint_values(msg, cfg.joint)
         except convert.ConversionError as err:
             self._fail(f"{cfg.joint_states_topic}: {err}")
             return

@@ -146,7 +146,7 @@ def test_controller_known_bad_messages_are_rejected_with_reasons(controller: Any
     node._cmd_pub.publish = lambda msg: None
     now = time.time_ns()
     good = convert.joint_msg(now, "actuator", 1e-6, 0.0, 0.0)
-    node._on_joint_states(good)
+    node._on_joint_states(serialize_message(good))
     cases = [
         convert.joint_msg(now + 1_000_000, "actuator", math.nan, 0.0, 0.0),
         convert.joint_msg(now + 2_000_000, "actuator", 5.0, 0.0, 0.0),  # 5 m stroke
@@ -158,12 +158,12 @@ def test_controller_known_bad_messages_are_rejected_with_reasons(controller: Any
     short.position = []
     cases.append(short)
     for msg in cases:
-        node._on_joint_states(msg)
+        node._on_joint_states(serialize_message(msg))
     assert node.samples == 1
     assert node.rejected.counts == {contract.JOINT_STATES.name: len(cases)}
-    node._on_imu(convert.imu_msg(now, math.inf))
-    node._on_imu(convert.imu_msg(now, 0.1))
-    node._on_imu(convert.imu_msg(now, 0.1))  # repeated stamp
+    node._on_imu(serialize_message(convert.imu_msg(now, math.inf)))
+    node._on_imu(serialize_message(convert.imu_msg(now, 0.1)))
+    node._on_imu(serialize_message(convert.imu_msg(now, 0.1)))  # repeated stamp
     assert node.rejected.counts[contract.GROUND_IMU.name] == 2
     node._publish_diagnostics()  # says so, without raising
 
@@ -194,8 +194,9 @@ def test_plant_drops_bad_input_and_its_state_stays_finite(plant: Any, batch: lis
 
 def test_plant_clamps_overrange_commands_and_counts_them(plant: Any) -> None:
     node = plant
-    node._on_command(convert.command_msg(0.5))  # 25x full scale: plausible unit error, clamped
-    node._on_command(convert.command_msg(50.0))  # absurd: dropped
-    node._on_command(Float64MultiArray(data=[0.001, 0.002]))  # wrong length: dropped
+    # 25x full scale: a plausible unit error, clamped; absurd: dropped; wrong length: dropped
+    node._on_command(serialize_message(convert.command_msg(0.5)))
+    node._on_command(serialize_message(convert.command_msg(50.0)))
+    node._on_command(serialize_message(Float64MultiArray(data=[0.001, 0.002])))
     assert node.hold.newest_a == 0.02 and node.hold.clamped == 1
     assert node.rejected.counts == {contract.VALVE_COMMANDS.name: 2}

@@ -17,7 +17,7 @@ from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
 from hydro_iso.core.params import PlantParams
-from hydro_iso.nodes import convert, qos, spin
+from hydro_iso.nodes import convert, qos, spin, wire
 from hydro_iso.nodes.timing import DeadlineLoop, wall_offset_ns
 from hydro_iso.nodes.watchdog import CommandHold
 from hydro_iso.runner import processes
@@ -48,12 +48,12 @@ class StandInDriver(Node):
         self._pub = self.create_publisher(JointState, contract.JOINT_STATES.name,
                                           qos.sample_qos())
         self.create_subscription(Float64MultiArray, contract.VALVE_COMMANDS.name,
-                                 self._on_command, qos.command_qos())
+                                 self._on_command, qos.command_qos(), raw=True)
         self.loop = DeadlineLoop(period, self._tick, name="driver")
         self.loop.start()
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        self.hold.command(convert.command_value(msg).current_a, time.perf_counter_ns())
+    def _on_command(self, msg: bytes) -> None:
+        self.hold.command(wire.command_value(msg).current_a, time.perf_counter_ns())
         self.commands += 1
 
     def _tick(self, k: int, deadline_ns: int) -> bool:
@@ -124,14 +124,18 @@ def test_controller_runs_unchanged_against_the_driver(ros_context: Any, executor
     probe = Node("probe", context=ros_context)
     ground: list[tuple[float, float]] = []
     stroke: list[tuple[float, float]] = []
-    probe.create_subscription(JointState, contract.SIM_GROUND.name, lambda m: ground.append(
-        (convert.ground_sample(m)[0] * 1e-9, convert.ground_sample(m)[1].x_m)), qos.sample_qos())
-    def on_stroke(msg: JointState) -> None:
-        j = convert.joint_values(msg, contract.ACTUATOR_JOINT)
+    def on_ground(msg: bytes) -> None:
+        stamp_ns, g = wire.ground_sample(msg)
+        ground.append((stamp_ns * 1e-9, g.x_m))
+
+    def on_stroke(msg: bytes) -> None:
+        j = wire.joint_values(msg, contract.ACTUATOR_JOINT)
         stroke.append((j.stamp_ns * 1e-9, j.position))
 
+    probe.create_subscription(JointState, contract.SIM_GROUND.name, on_ground, qos.sample_qos(),
+                              raw=True)
     probe.create_subscription(JointState, contract.JOINT_STATES.name, on_stroke,
-                              qos.sample_qos())
+                              qos.sample_qos(), raw=True)
     executor.add_node(probe)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
     args = ["--ros-args", "-p", "case:=case1"]

@@ -24,7 +24,7 @@ import pytest
 from hydro_iso import contract
 from hydro_iso.config import load_case, load_controller, load_settings
 from hydro_iso.core.loop import simulate, summarize
-from hydro_iso.nodes import convert
+from hydro_iso.nodes import convert, wire
 from hydro_iso.runner import processes
 from hydro_iso.runner.closed_loop import RunOptions, RunOutcome, run_closed_loop
 
@@ -103,6 +103,7 @@ def test_realtime_processes_isolate_case2(domain_id: int, tmp_path: Path) -> Non
 def run_realtime_case2_with_probe(probe: Any, executor: Any, domain_id: int,
                                   tmp_path: Path) -> None:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import serialize_message
 
     arrivals: dict[str, list[float]] = defaultdict(list)
     diag_by_node: dict[str, list[float]] = defaultdict(list)
@@ -114,7 +115,7 @@ def run_realtime_case2_with_probe(probe: Any, executor: Any, domain_id: int,
         stamp, or the arrival time (diagnostics), so a busy probe does not bias the rate."""
         def record(msg: Any) -> None:
             if name == contract.VALVE_COMMANDS.name:
-                stamp = convert.command_value(msg).answers_stamp_ns
+                stamp = wire.command_value(bytes(serialize_message(msg))).answers_stamp_ns
                 arrivals[name].append(stamp * 1e-9 if stamp is not None else math.nan)
             elif name == contract.DIAGNOSTICS.name:
                 arrivals[name].append(time.monotonic())

@@ -9,31 +9,37 @@ import numpy as np
 import pytest
 
 from hydro_iso.core.plant import GroundSample
-from hydro_iso.nodes import convert
+from hydro_iso.nodes import convert, wire
 from hydro_iso.nodes.timing import DeadlineLoop
 
 MS = 1_000_000
 
 
+def _cdr(msg: object) -> bytes:
+    from rclpy.serialization import serialize_message
+
+    return bytes(serialize_message(msg))
+
+
 def test_command_roundtrip_carries_the_feedback_stamp() -> None:
     msg = convert.command_msg(0.0123, 1_700_000_000_123_456_789)
     assert list(msg.data) == [0.0123]
-    assert convert.command_value(msg) == (0.0123, 1_700_000_000_123_456_789)
+    assert wire.command_value(_cdr(msg)) == (0.0123, 1_700_000_000_123_456_789)
     plain = convert.command_msg(0.5)
-    assert convert.command_value(plain) == (0.5, None)
+    assert wire.command_value(_cdr(plain)) == (0.5, None)
     with pytest.raises(convert.ConversionError, match="empty data"):
-        convert.command_value(type(msg)())
+        wire.command_value(_cdr(type(msg)()))
 
 
 def test_ground_and_imu_messages_follow_the_contract() -> None:
     g = GroundSample(1e-5, 2e-3, -0.3)
-    stamp, back = convert.ground_sample(convert.ground_msg(1_234_567_890, g))
+    stamp, back = wire.ground_sample(_cdr(convert.ground_msg(1_234_567_890, g)))
     assert (stamp, back) == (1_234_567_890, g)
     imu = convert.imu_msg(5, -0.3)
     assert imu.orientation_covariance[0] == -1.0
-    assert convert.imu_accel(imu) == (5, -0.3)
+    assert wire.imu_accel(_cdr(imu)) == (5, -0.3)
     with pytest.raises(convert.ConversionError, match="no joint named 'ground'"):
-        convert.ground_sample(convert.joint_msg(0, "machine", 0.0, 0.0, 0.0))
+        wire.ground_sample(_cdr(convert.joint_msg(0, "machine", 0.0, 0.0, 0.0)))
 
 
 def test_deadline_loop_keeps_absolute_deadlines() -> None:

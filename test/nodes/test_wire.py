@@ -207,6 +207,46 @@ def test_clock_equals_convert(stamp: int) -> None:
     assert wire.clock_ns(ours) == stamp
 
 
+# -- reference readers on rclpy message objects (the contract read field by field), against
+# which the CDR readers of nodes.wire are compared --------------------------------------------
+
+def _ref_stamp(stamp: Any) -> int:
+    if not 0 <= int(stamp.nanosec) < convert.NS_PER_S or int(stamp.sec) < 0:
+        raise convert.ConversionError(f"invalid stamp sec={stamp.sec} nanosec={stamp.nanosec}")
+    return convert.from_time(stamp)
+
+
+def _ref_joint_values(msg: Any, joint: str,
+                      limits: tuple[float, float, float] | None = None) -> convert.Joint:
+    return convert.joint_from_fields(joint, msg.name, msg.position, msg.velocity, msg.effort,
+                                     lambda: _ref_stamp(msg.header.stamp), limits)
+
+
+def _ref_ground_sample(msg: Any) -> tuple[int, GroundSample]:
+    lim = convert.LIMITS
+    j = _ref_joint_values(msg, "ground", (lim.ground_m, lim.velocity_m_s, lim.accel_m_s2))
+    return j.stamp_ns, GroundSample(j.position, j.velocity, j.effort)
+
+
+def _ref_imu_accel(msg: Any) -> tuple[int, float]:
+    return (_ref_stamp(msg.header.stamp), convert.checked(
+        "linear_acceleration.z", msg.linear_acceleration.z, convert.LIMITS.accel_m_s2))
+
+
+def _ref_command_value(msg: Any) -> convert.Command:
+    if len(msg.data) < 1:
+        raise convert.ConversionError("valve command with an empty data array")
+    if len(msg.data) != 1:
+        raise convert.ConversionError(f"valve command with {len(msg.data)} values (expected 1)")
+    current = convert.checked("current", msg.data[0], convert.LIMITS.current_a)
+    stamp: int | None = None
+    if msg.layout.dim:
+        _, sep, tail = msg.layout.dim[0].label.partition("@")
+        if sep and tail.isdigit():
+            stamp = int(tail)
+    return convert.Command(current, stamp)
+
+
 def _outcome(fn: Any, *args: Any) -> str:
     try:
         return repr(fn(*args))
@@ -231,8 +271,8 @@ def test_joint_readers_equal_convert(sec: int, nanosec: int, names: list[str], p
     msg = JointState(name=names, position=pos, velocity=vel, effort=eff)
     msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
     data = bytes(serialize_message(msg))
-    assert _outcome(wire.joint_values, data, joint) == _outcome(convert.joint_values, msg, joint)
-    assert _outcome(wire.ground_sample, data) == _outcome(convert.ground_sample, msg)
+    assert _outcome(wire.joint_values, data, joint) == _outcome(_ref_joint_values, msg, joint)
+    assert _outcome(wire.ground_sample, data) == _outcome(_ref_ground_sample, msg)
 
 
 @_SLOW
@@ -243,7 +283,7 @@ def test_imu_reader_equals_convert(sec: int, nanosec: int, accel: float) -> None
     msg = convert.imu_msg(0, accel)
     msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
     data = bytes(serialize_message(msg))
-    assert _outcome(wire.imu_accel, data) == _outcome(convert.imu_accel, msg)
+    assert _outcome(wire.imu_accel, data) == _outcome(_ref_imu_accel, msg)
 
 
 @_SLOW
@@ -257,7 +297,7 @@ def test_command_reader_equals_convert(data: list[float], labels: list[str]) -> 
     msg = Float64MultiArray(data=data)
     msg.layout.dim = [MultiArrayDimension(label=s, size=1, stride=1) for s in labels]
     raw = bytes(serialize_message(msg))
-    assert _outcome(wire.command_value, raw) == _outcome(convert.command_value, msg)
+    assert _outcome(wire.command_value, raw) == _outcome(_ref_command_value, msg)
 
 
 def test_header_stamp_equals_convert_from_time() -> None:
@@ -275,7 +315,7 @@ def test_pressure_reader_reads_what_rclpy_wrote() -> None:
     from rclpy.serialization import serialize_message
 
     raw = bytes(serialize_message(convert.pressure_msg(7, 1.5e6, "chamber_b")))
-    assert wire.pressure_value(raw) == convert.pressure_value(convert.pressure_msg(7, 1.5e6, ""))
+    assert wire.pressure_value(raw) == (7, 1.5e6)
 
 
 # -- malformed input --------------------------------------------------------------------------
