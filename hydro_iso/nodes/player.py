@@ -26,24 +26,17 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
-from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    LivelinessPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
 from hydro_iso.bag.errors import BagError, BagSchemaError
 from hydro_iso.bag.options import PlayerConfig, add_play_arguments, play_config
-from hydro_iso.bag.qos import INFINITE_NS, Qos, adapt_offer
+from hydro_iso.bag.qos import adapt_offer
 from hydro_iso.bag.reader import BagReader
+from hydro_iso.nodes.qos import to_rclpy
 from hydro_iso.nodes.recorder import import_message_type
 
 PUBLISHER_DEPTH = 1000  # keeps 1-2 kHz bursts for slow reliable subscribers
@@ -57,24 +50,6 @@ class PlaybackProgress:
     total_ns: int
     messages: int
     loops: int
-
-
-def qos_to_rclpy(qos: Qos, depth: int = PUBLISHER_DEPTH) -> QoSProfile:
-    """An rclpy keep_last profile with the policies of ``qos`` (unknown -> rclpy default)."""
-    profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth)
-    if qos.reliability in ("reliable", "best_effort"):
-        profile.reliability = ReliabilityPolicy[qos.reliability.upper()]
-    if qos.durability in ("volatile", "transient_local"):
-        profile.durability = DurabilityPolicy[qos.durability.upper()]
-    if qos.liveliness in ("automatic", "manual_by_topic"):
-        profile.liveliness = LivelinessPolicy[qos.liveliness.upper()]
-    if 0 < qos.deadline_ns < INFINITE_NS:
-        profile.deadline = Duration(nanoseconds=qos.deadline_ns)
-    if 0 < qos.lifespan_ns < INFINITE_NS:
-        profile.lifespan = Duration(nanoseconds=qos.lifespan_ns)
-    if 0 < qos.liveliness_lease_duration_ns < INFINITE_NS:
-        profile.liveliness_lease_duration = Duration(nanoseconds=qos.liveliness_lease_duration_ns)
-    return profile
 
 
 class PlayerNode(Node):
@@ -114,7 +89,8 @@ class PlayerNode(Node):
         self.config = config
         self._bag_pubs: dict[str, Publisher] = {}
         for name, msg_type in types.items():
-            qos = qos_to_rclpy(adapt_offer(self._bag.topics[name].offered_qos_profiles))
+            qos = to_rclpy(adapt_offer(self._bag.topics[name].offered_qos_profiles),
+                           PUBLISHER_DEPTH)
             self._bag_pubs[name] = self.create_publisher(
                 msg_type, config.remaps.get(name, name), qos
             )

@@ -52,13 +52,6 @@ from rclpy.duration import Duration
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    LivelinessPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
@@ -70,13 +63,13 @@ from hydro_iso.bag.metadata import BagMetadata
 from hydro_iso.bag.options import RecorderConfig, add_record_arguments, record_config
 from hydro_iso.bag.qos import Qos, adapt_request
 from hydro_iso.bag.writer import BagStorageError, BagWriter, TopicSpec, WriteFailure
+from hydro_iso.nodes import qos
 
 try:
     from rclpy._rclpy_pybind11 import RCLError
 except ImportError:  # pragma: no cover - other rclpy builds
     RCLError = RuntimeError
 
-_INFINITE_NS = 2**63 - 1
 CLOCK_TOPIC = "/clock"
 
 
@@ -130,26 +123,6 @@ def import_message_type(type_name: str) -> Any:
         raise ImportError(f"{type_name} not found in {module.__name__}") from err
 
 
-def qos_from_rclpy(profile: QoSProfile) -> Qos:
-    """Convert an rclpy offered QoS profile into the bag layer's :class:`Qos`."""
-
-    def ns(duration: Any) -> int:
-        value = int(duration.nanoseconds)
-        return _INFINITE_NS if value >= _INFINITE_NS else value
-
-    return Qos(
-        history=HistoryPolicy(profile.history).name.lower(),
-        depth=int(profile.depth),
-        reliability=ReliabilityPolicy(profile.reliability).name.lower(),
-        durability=DurabilityPolicy(profile.durability).name.lower(),
-        deadline_ns=ns(profile.deadline),
-        lifespan_ns=ns(profile.lifespan),
-        liveliness=LivelinessPolicy(profile.liveliness).name.lower(),
-        liveliness_lease_duration_ns=ns(profile.liveliness_lease_duration),
-        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
-    )
-
-
 class RecorderNode(Node):
     """Records the selected topics into ``config.bag_dir`` until :meth:`stop`."""
 
@@ -174,10 +147,7 @@ class RecorderNode(Node):
         self._skipped: set[str] = {contract.RECORDER_PROGRESS.name}  # our own flow control
         # lockstep flow control: the newest /clock written, told to the plant (see the module doc)
         self._progress_pub = self.create_publisher(
-            Clock, contract.RECORDER_PROGRESS.name,
-            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE))
+            Clock, contract.RECORDER_PROGRESS.name, qos.progress_qos())
         self._clock_written: bytes | None = None
         self._from_executor: deque[tuple[int, bytes, int]] = deque()
         self._stop = threading.Event()
@@ -360,7 +330,7 @@ class RecorderNode(Node):
             self.get_logger().warning(f"not recording {name}: type {type_name} ({err})")
             self._skipped.add(name)
             return
-        profiles = tuple(qos_from_rclpy(o.qos_profile) for o in offers)
+        profiles = tuple(qos.from_rclpy(o.qos_profile) for o in offers)
         type_hash = next((str(o.topic_type_hash) for o in offers
                           if o.topic_type_hash.version > 0), "")
         try:
@@ -372,19 +342,15 @@ class RecorderNode(Node):
             self._skipped.add(name)
             return
         reliability, durability = adapt_request(profiles)
-        qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=self.config.depth,
-            reliability=ReliabilityPolicy[reliability.upper()],
-            durability=DurabilityPolicy[durability.upper()],
-        )
+        request = qos.to_rclpy(Qos(reliability=reliability, durability=durability),
+                               self.config.depth)
         queue = self._from_executor
 
         def from_executor(msg: bytes) -> None:  # only runs under executors ignoring our group
             queue.append((tid, msg, time.time_ns()))
 
         sub = self.create_subscription(
-            msg_type, name, from_executor, qos, raw=True, callback_group=self._group
+            msg_type, name, from_executor, request, raw=True, callback_group=self._group
         )
         self._recorded[name] = _Recorded(tid, name, msg_type, sub, publishers=len(offers))
         self.get_logger().info(f"recording {name} [{type_name}] {reliability}/{durability}")

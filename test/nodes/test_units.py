@@ -77,3 +77,28 @@ def test_feedback_supervisor_and_fade() -> None:
     values = [fade.next() for _ in range(12)]
     np.testing.assert_allclose(values[:11], -1.0 + 0.1 * np.arange(11), atol=1e-12)
     assert values[-1] == 0.0
+
+
+def test_qos_conversion_to_the_bag_type_and_back() -> None:
+    """nodes.qos is the one rclpy <-> bag.qos.Qos conversion (recorder and player)."""
+    from rclpy.duration import Duration
+
+    from hydro_iso.bag.qos import INFINITE_NS, Qos
+    from hydro_iso.nodes import qos
+
+    lockstep = qos.from_rclpy(qos.sample_qos(lockstep=True))
+    assert (lockstep.history, lockstep.depth, lockstep.reliability, lockstep.durability) == (
+        "keep_last", qos.LOCKSTEP_DEPTH, "reliable", "transient_local")
+    for profile in (qos.sample_qos(), qos.command_qos(), qos.clock_qos(), qos.progress_qos()):
+        assert qos.to_rclpy(qos.from_rclpy(profile), profile.depth) == profile
+    timed = qos.sample_qos()
+    timed.deadline = Duration(nanoseconds=5_000_000)
+    assert qos.from_rclpy(timed).deadline_ns == 5_000_000
+    assert qos.to_rclpy(qos.from_rclpy(timed), 10) == timed
+    # what a bag may hold that rclpy cannot request: unknown policies and infinite durations
+    # fall back to rclpy's defaults
+    from rclpy.qos import HistoryPolicy, QoSProfile
+
+    odd = qos.to_rclpy(Qos(reliability="unknown", durability="system_default", liveliness="x",
+                           deadline_ns=INFINITE_NS), 3)
+    assert odd == QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=3)
