@@ -26,6 +26,15 @@ to the end of that header; a string is a uint32 length (including the NUL) and t
 sequence is a uint32 count then the elements (aligned; an empty float64 sequence adds no bytes
 on the wire but its alignment counts in rmw_fastrtps' serialized size).
 Times are int nanoseconds (``stamp_ns = sec * 1e9 + nanosec``).
+
+Why hand-written (rosbags 0.11.9), each reason pinned by test/bag/test_upstream_reasons.py,
+which fails when the upstream behaviour changes (then this decoder can go):
+
+* rosbags' ``deserialize_cdr`` rejects what rmw_fastrtps sends: a JointState with empty
+  ``velocity``/``effort`` as rclpy serializes it raises "CDR message size mismatch" (pinned).
+* it decodes at half the speed: an 84-byte ``/joint_states`` message took 11.9 us in rosbags,
+  5.0 us here (2026-12-15, 2-core VM at load average 11.5, 20 000 decodes each; not pinned: a
+  test is never timed).
 """
 
 from __future__ import annotations

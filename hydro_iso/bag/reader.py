@@ -15,6 +15,16 @@ storage files; where ``metadata.yaml`` disagrees, :attr:`BagReader.warnings` say
 Problems raise :class:`~hydro_iso.bag.errors.BagReadError` (missing, truncated or corrupt file)
 or :class:`~hydro_iso.bag.errors.BagSchemaError` (a schema that cannot be parsed, a non-CDR
 encoding), each naming the file and the reason.  All times are int nanoseconds since epoch.
+
+Why not rosbags' or mcap's reader (rosbags 0.11.9, mcap 1.6.0), pinned by
+test/bag/test_upstream_reasons.py where it is behaviour:
+
+* rosbags' ``AnyReader`` yields 0 of the 20 messages of rosbag2's own Jazzy talker bag
+  (test/data/interop/talker; this reader: 20) (pinned: when it yields them, that reason goes).
+* the ``mcap`` library's ``iter_messages(log_time_order=True)`` read the 8039 messages of the
+  demo bag (test/data/recorded/case2_lockstep) in 180 ms, this reader's chunk loop in 84 ms
+  (2.1x; 2-3.6x in earlier measurements) (2026-12-15, 2-core VM at load average 12.7, best
+  of 5; timing, so not pinned).  The mcap library still reads the header and summary.
 """
 
 from __future__ import annotations

@@ -21,6 +21,12 @@ releases the file (no summary, no ``metadata.yaml``: both need the space that is
 last complete flush, exactly like after a SIGKILL, and ``hydro-iso bag recover`` restores the
 messages up to the last complete flush once there is space for the rewritten file.
 
+Why not rosbags' ``Writer`` (0.11.9): its ``write(connection, timestamp, data)`` stores one
+time per message (log_time = publish_time), no sequence number, and it has no split or flush
+control (one ~1 MiB zstd chunk size, the index written only on close, so a killed recorder
+leaves a file its Reader cannot open).  Pinned by test/bag/test_upstream_reasons.py: when
+rosbags' Writer takes a publish time and a sequence, that test says so.
+
 Example::
 
     with BagWriter("run1", WriterOptions(compression="zstd")) as bag:
