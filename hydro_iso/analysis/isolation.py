@@ -21,7 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from hydro_iso.analysis.series import FloatArray, SeriesError
+from hydro_iso.analysis.series import SeriesError
+from hydro_iso.core.arrays import FloatArray
 from hydro_iso.core.isolation import ac_rms, isolation_pct_from_rms
 
 __all__ = ["Isolation", "ac_rms", "isolation", "isolation_pct"]

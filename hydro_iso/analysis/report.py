@@ -18,7 +18,6 @@ import numpy.typing as npt
 
 from hydro_iso.analysis.isolation import Isolation, isolation
 from hydro_iso.analysis.series import (
-    FloatArray,
     ScalarSeries,
     SeriesError,
     Signals,
@@ -38,6 +37,7 @@ from hydro_iso.analysis.transmissibility import (
     estimate_transmissibility,
 )
 from hydro_iso.analysis.usage import DEFAULT_LIMITS, Limits, Usage, usage
+from hydro_iso.core.arrays import FloatArray
 
 DEFAULT_FREQS_HZ: tuple[float, ...] = (5.0, 20.0, 30.0)
 

@@ -32,7 +32,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy import signal
 
-from hydro_iso.analysis.series import FloatArray, SeriesError
+from hydro_iso.analysis.series import SeriesError
+from hydro_iso.core.arrays import FloatArray
 
 _NOMINAL = ("1", "1.25", "1.6", "2", "2.5", "3.15", "4", "5", "6.3", "8")
 

@@ -18,7 +18,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy import signal
 
-from hydro_iso.analysis.series import ComplexArray, FloatArray, SeriesError
+from hydro_iso.analysis.series import SeriesError
+from hydro_iso.core.arrays import ComplexArray, FloatArray
 
 #: Input level [dB re the input auto-spectrum's maximum] below which a bin is taken to carry
 #: only window leakage from excited frequencies (Hann sidelobes: -31 dB, then -18 dB/octave).

@@ -20,7 +20,6 @@ from hydro_iso.cli.common import USER_ERRORS, check_output_dir, fail, print_json
 
 HELP = "reproduce the paper's claims (table) and its Figs. 5-7 (PNGs)"
 
-FloatArray = np.ndarray
 
 
 @dataclass

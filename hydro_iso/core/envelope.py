@@ -15,11 +15,10 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
+from hydro_iso.core.arrays import FloatArray
 from hydro_iso.core.control import controller_tf, eval_poly
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 from hydro_iso.core.plant import ValveCalibration, orifice
-
-FloatArray = np.ndarray
 
 
 def blocked_load_pressure_pa(prm: PlantParams, current_a: float) -> float:

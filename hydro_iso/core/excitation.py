@@ -16,12 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from hydro_iso.core.arrays import ComplexArray, FloatArray
 from hydro_iso.core.envelope import blocked_load_pressure_pa
 from hydro_iso.core.ground import GroundMotion
 from hydro_iso.core.params import PlantParams
 from hydro_iso.core.plant import GroundSample, LinearPlant, NonlinearPlant, Plant
-
-FloatArray = np.ndarray
 
 
 class ExcitationError(ValueError):
@@ -106,7 +105,7 @@ def check(ms: Multisine, prm: PlantParams, rate_hz: float, duration_s: float) ->
     tt = np.arange(round(ms.period_s * rate_hz)) / rate_hz
     arg = 2.0 * math.pi * f[:, None] * tt[None, :] + ph[:, None]
 
-    def peak(h: FloatArray) -> float:
+    def peak(h: ComplexArray) -> float:
         return float(np.max(np.abs(a * (np.abs(h)[:, None]
                                         * np.sin(arg + np.angle(h)[:, None])).sum(0))))
 

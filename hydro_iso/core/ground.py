@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-FloatArray = np.ndarray
+from hydro_iso.core.arrays import FloatArray
 
 
 class GroundSpecError(ValueError):

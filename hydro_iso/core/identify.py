@@ -31,10 +31,9 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
+from hydro_iso.core.arrays import ComplexArray, FloatArray
 from hydro_iso.core.params import ParameterError, PlantParams, with_changes
 from hydro_iso.core.plant import LinearPlant
-
-FloatArray = np.ndarray
 
 
 class IdentifyError(ValueError):
@@ -42,13 +41,13 @@ class IdentifyError(ValueError):
 
 
 def plant_frf(prm: PlantParams, rate_hz: float, freq_hz: FloatArray
-              ) -> tuple[FloatArray, FloatArray]:
+              ) -> tuple[ComplexArray, ComplexArray]:
     """Sampled stroke and load pressure per ampere held, at ``freq_hz``."""
     h = _frf(prm, rate_hz, np.asarray(freq_hz, dtype=float))
     return h[0], h[1]
 
 
-def _frf(prm: PlantParams, rate_hz: float, f: FloatArray) -> FloatArray:
+def _frf(prm: PlantParams, rate_hz: float, f: FloatArray) -> ComplexArray:
     """(4, F): stroke/current, P_L/current, stroke/ground, P_L/ground of the sampled plant."""
     dt = 1.0 / rate_hz
     w = 2.0 * math.pi * f
@@ -94,10 +93,10 @@ class Spectra:
     """Period-averaged spectra at the excited lines."""
 
     freq_hz: FloatArray
-    current: FloatArray
-    stroke: FloatArray
-    pressure: FloatArray
-    ground: FloatArray
+    current: ComplexArray
+    stroke: ComplexArray
+    pressure: ComplexArray
+    ground: ComplexArray
     stroke_sd: FloatArray  # standard deviation of the period mean (per line)
     pressure_sd: FloatArray
     coherence_stroke: FloatArray
@@ -137,8 +136,8 @@ def spectra(current: FloatArray, stroke: FloatArray, pressure: FloatArray, groun
                             "average")
     sl = slice(period, period * (n_per + 1))
 
-    def per(x: FloatArray) -> FloatArray:
-        out: FloatArray = np.fft.rfft(np.asarray(x[sl], dtype=float).reshape(n_per, period),
+    def per(x: FloatArray) -> ComplexArray:
+        out: ComplexArray = np.fft.rfft(np.asarray(x[sl], dtype=float).reshape(n_per, period),
                                       axis=1) / period
         return out
 
@@ -154,7 +153,7 @@ def spectra(current: FloatArray, stroke: FloatArray, pressure: FloatArray, groun
                                        nperseg=segs, noverlap=0, detrend=False)
         return np.asarray(np.interp(f, fc, c))
 
-    def sd(c: FloatArray) -> FloatArray:
+    def sd(c: ComplexArray) -> FloatArray:
         out: FloatArray = c[:, lines].std(0, ddof=1) / math.sqrt(n_per)
         return out
 

@@ -18,6 +18,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from hydro_iso.core.arrays import FloatArray
 from hydro_iso.core.command import (
     GROUND_QUEUE_DEPTH,
     QUEUE_DEPTH,
@@ -38,7 +39,6 @@ from hydro_iso.core.params import (
 )
 from hydro_iso.core.plant import GroundSample, LinearPlant, NonlinearPlant, Plant
 
-FloatArray = np.ndarray
 PlantKind = Literal["linear", "nonlinear"]
 
 

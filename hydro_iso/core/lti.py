@@ -15,22 +15,21 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
+from hydro_iso.core.arrays import ComplexArray, FloatArray
 from hydro_iso.core.control import Accelerometer, CommandGenerator, controller_tf, eval_poly
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 from hydro_iso.core.plant import LinearPlant, continuous_matrices
-
-FloatArray = np.ndarray
 
 
 @dataclass(frozen=True)
 class LoopResponse:
     freq_hz: FloatArray
-    transmissibility: FloatArray  # complex x_machine / x_ground
-    passive: FloatArray  # complex, valve current zero
-    loop_gain: FloatArray  # complex L(e^{jwT}) (negative feedback)
+    transmissibility: ComplexArray  # x_machine / x_ground
+    passive: ComplexArray  # valve current zero
+    loop_gain: ComplexArray  # L(e^{jwT}) (negative feedback)
 
 
-def passive_closed_form(prm: PlantParams, freq_hz: FloatArray) -> FloatArray:
+def passive_closed_form(prm: PlantParams, freq_hz: FloatArray) -> ComplexArray:
     """Passive transmissibility of the linear plant with zero valve current, in closed form:
 
     T = (c s + K_L) / (M s^2 + c s + K_L), c = C + B + A_p^2 / (K_ce + V_t s / (4 beta)).
@@ -41,7 +40,7 @@ def passive_closed_form(prm: PlantParams, freq_hz: FloatArray) -> FloatArray:
          / (prm.flow_pressure_coeff_m3_per_s_per_pa + prm.total_volume_m3 * s
             / (4.0 * prm.bulk_modulus_pa)))
     k = prm.load_stiffness_n_per_m
-    result: FloatArray = (c * s + k) / (prm.mass_kg * s * s + c * s + k)
+    result: ComplexArray = (c * s + k) / (prm.mass_kg * s * s + c * s + k)
     return result
 
 
@@ -63,8 +62,8 @@ class PlantResponse:
 
     freq_hz: FloatArray
     rate_hz: float
-    stroke_per_ground: FloatArray  # complex, valve current zero
-    stroke_per_current_m_per_a: FloatArray  # complex, current zero-order held
+    stroke_per_ground: ComplexArray  # valve current zero
+    stroke_per_current_m_per_a: ComplexArray  # current zero-order held
 
 
 def plant_response(prm: PlantParams, rate_hz: float, freq_hz: FloatArray) -> PlantResponse:
@@ -79,12 +78,12 @@ def plant_response(prm: PlantParams, rate_hz: float, freq_hz: FloatArray) -> Pla
     # sampled x_g = 1, v_g = j w at t_k and z times that at t_k+1
     ground_in = np.stack([np.ones_like(z), 1j * w, z, 1j * w * z], axis=1) @ H.T
     yg = np.einsum("kj,kj->k", res[:, 3, :], ground_in) - 1.0  # stroke = x_m - x_g per x_g
-    yi = res[:, 3, :] @ g_hold  # stroke per ampere held
+    yi = np.asarray(res[:, 3, :] @ g_hold, dtype=np.complex128)  # stroke per ampere held
     return PlantResponse(f, rate_hz, yg, yi)
 
 
 def sensor_chain(prm: PlantParams, sensor: SensorParams, rate_hz: float,
-                 freq_hz: FloatArray) -> FloatArray:
+                 freq_hz: FloatArray) -> ComplexArray:
     """Command u_c [V] per unit ground displacement: accelerometer and command generator."""
     dt = 1.0 / rate_hz
     w = 2.0 * math.pi * np.asarray(freq_hz, dtype=float)
@@ -93,13 +92,13 @@ def sensor_chain(prm: PlantParams, sensor: SensorParams, rate_hz: float,
     cmd = CommandGenerator(sensor, prm.transducer_v_per_m, dt)
     ab, aa = accel.filter.polys()
     cb, ca = cmd.filter.polys()
-    out: FloatArray = (sensor.accel_sensitivity * eval_poly(ab, zinv) / eval_poly(aa, zinv)
+    out: ComplexArray = (sensor.accel_sensitivity * eval_poly(ab, zinv) / eval_poly(aa, zinv)
                        * cmd.gain * eval_poly(cb, zinv) / eval_poly(ca, zinv) * (-(w ** 2)))
     return out
 
 
 def loop_from_plant(prm: PlantParams, pr: PlantResponse, ctrl: ControllerParams,
-                    uc: FloatArray) -> tuple[FloatArray, FloatArray]:
+                    uc: ComplexArray) -> tuple[ComplexArray, ComplexArray]:
     """(transmissibility, loop gain L) of ``ctrl`` on a precomputed plant response; ``uc`` is
     :func:`sensor_chain` on the same grid."""
     dt = 1.0 / pr.rate_hz
@@ -169,7 +168,7 @@ class Margins:
     min_return_difference_hz: float = math.nan
 
 
-def margins(loop: FloatArray, freq_hz: FloatArray) -> Margins:
+def margins(loop: ComplexArray, freq_hz: FloatArray) -> Margins:
     """Gain margin at the first -180 deg crossing above the gain crossover's region, phase margin
     at the last |L| = 1 crossing (the worst of all crossings is taken for both), and the smallest
     return difference min |1 + L| (the distance of the Nyquist curve from -1: the robust figure,

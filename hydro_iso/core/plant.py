@@ -27,9 +27,8 @@ from typing import NamedTuple, Protocol
 import numpy as np
 import scipy.linalg
 
+from hydro_iso.core.arrays import FloatArray
 from hydro_iso.core.params import PlantParams
-
-FloatArray = np.ndarray
 
 
 class GroundSample(NamedTuple):

@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hydro_iso.core.ground import FloatArray, GroundMotion, GroundSpecError
+from hydro_iso.core.arrays import FloatArray
+from hydro_iso.core.ground import GroundMotion, GroundSpecError
 
 
 def _empty() -> FloatArray:

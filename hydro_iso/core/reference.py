@@ -12,13 +12,12 @@ from typing import Literal
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from hydro_iso.core.arrays import FloatArray
 from hydro_iso.core.control import Accelerometer
 from hydro_iso.core.ground import GroundMotion
 from hydro_iso.core.loop import ControllerStep
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 from hydro_iso.core.plant import GroundSample, NonlinearPlant, continuous_matrices
-
-FloatArray = np.ndarray
 
 
 def radau_closed_loop(ground: GroundMotion, duration_s: float, rate_hz: float,

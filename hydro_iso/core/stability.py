@@ -18,10 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from hydro_iso.core.arrays import FloatArray
 from hydro_iso.core.ground import GroundMotion
 from hydro_iso.core.loop import SimResult
-
-FloatArray = np.ndarray
 
 #: fade-out of the ground, settle time, then the window the residual motion is measured over [s]
 FADE_S = 0.1

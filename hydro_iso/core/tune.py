@@ -30,12 +30,11 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
+from hydro_iso.core.arrays import ComplexArray, FloatArray
 from hydro_iso.core.control import controller_tf, eval_poly
 from hydro_iso.core.lti import plant_response, poles_from_matrices, sensor_chain
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams, with_changes
 from hydro_iso.core.plant import LinearPlant
-
-FloatArray = np.ndarray
 
 #: uncertain parameter -> PlantParams field
 UNCERTAIN: dict[str, str] = {
@@ -101,10 +100,10 @@ class PlantSet:
     rate_hz: float
     grid_hz: FloatArray
     target_hz: FloatArray
-    yi: FloatArray  # (P, F) stroke per ampere on the grid
-    yg_t: FloatArray  # (P, K) stroke per ground at the targets
-    yi_t: FloatArray  # (P, K)
-    uc_t: FloatArray  # (K,) command per ground at the targets
+    yi: ComplexArray  # (P, F) stroke per ampere on the grid
+    yg_t: ComplexArray  # (P, K) stroke per ground at the targets
+    yi_t: ComplexArray  # (P, K)
+    uc_t: ComplexArray  # (K,) command per ground at the targets
     phi: FloatArray  # (P, n, n)
     g_hold: FloatArray  # (P, n)
 

@@ -15,9 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from hydro_iso.core.arrays import FloatArray
 from hydro_iso.core.loop import SimResult
-
-FloatArray = np.ndarray
 
 PLANT_COLUMNS: tuple[str, ...] = (
     "stamp_ns", "t_s", "ground_m", "ground_velocity_m_s", "ground_accel_m_s2", "current_a",

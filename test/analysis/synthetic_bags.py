@@ -11,8 +11,9 @@ import numpy.typing as npt
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from hydro_iso.core.arrays import FloatArray
+
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-FloatArray = npt.NDArray[np.float64]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
