@@ -342,8 +342,8 @@ class RecorderNode(Node):
             self._skipped.add(name)
             return
         reliability, durability = adapt_request(profiles)
-        request = qos.to_rclpy(Qos(reliability=reliability, durability=durability),
-                               self.config.depth)
+        request = qos.to_rclpy(Qos(reliability=reliability, durability=durability,
+                                   liveliness="system_default"), self.config.depth)
         queue = self._from_executor
 
         def from_executor(msg: bytes) -> None:  # only runs under executors ignoring our group
