@@ -97,7 +97,7 @@ def _storage_files(bag_dir: Path) -> list[Path]:
 
 
 def _records(path: Path) -> Iterator[Schema | Channel | Message]:
-    """Schema, Channel and Message records up to the first damage (which raises _DAMAGE)."""
+    """Schema, Channel and Message records up to the first damage (which raises MAYBE_DAMAGE)."""
     with open(path, "rb") as f:
         for record in StreamReader(f, validate_crcs=True).records:
             if isinstance(record, Schema | Channel | Message):

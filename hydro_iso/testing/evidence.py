@@ -128,8 +128,7 @@ def passive_machine_m(log: dict[str, Any], kind: str) -> Any:
     import numpy as np
 
     from hydro_iso.config import load_settings
-    from hydro_iso.core.loop import make_plant
-    from hydro_iso.core.plant import GroundSample
+    from hydro_iso.core.plant import GroundSample, make_plant
 
     settings = load_settings()
     plant = make_plant(kind, settings.plant, 1e-3 * PERIOD_MS,  # type: ignore[arg-type]

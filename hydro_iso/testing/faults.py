@@ -25,8 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from hydro_iso import contract
+from hydro_iso.core.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
 from hydro_iso.nodes import convert
-from hydro_iso.nodes.watchdog import WATCHDOG_RAMP_S, WATCHDOG_TIMEOUT_S
 from hydro_iso.testing.disk import fill_disk, small_tmpfs
 from hydro_iso.testing.evidence import (
     FULL_SCALE_A,
@@ -48,26 +48,14 @@ from hydro_iso.testing.evidence import (
 from hydro_iso.testing.loop import RESTART_TIMEOUT_S, Loop, running_loop, start_recorder
 
 RAMP_S = WATCHDOG_RAMP_S  # the plant's defaults (watchdog_timeout_s, watchdog_ramp_s)
-
-
 TIMEOUT_S = WATCHDOG_TIMEOUT_S
-
-
 #: restart scenarios: judged over the first commands after the restart, and the isolation
 #: (1 - RMS machine / RMS passive machine, same logged ground) over a 1 s window starting
 #: RECOVERY_S after the restarted node's first command, against a reference window
 RESTART_COMMANDS = 300
-
-
 MAX_SATURATED_FRACTION = 0.05
-
-
 RECOVERY_S = 0.5
-
-
 ISOLATION_WINDOW_S = 1.0
-
-
 ISOLATION_TOLERANCE_PCT = 5.0  # points below the reference window (as issue 9's acceptance)
 
 
@@ -534,16 +522,10 @@ def bad_messages(work: Path, domain_id: int, t_fault_s: float = 1.0,
 
 
 FLUSH_INTERVAL_S = 0.5  # the recorder's default --flush-interval
-
-
 POLL_PERIOD_S = 0.002  # the recorder's take-thread poll period (RecorderConfig)
-
-
 #: a kill during a flush also loses the chunk being written: measured up to 14 ms beyond the
 #: flush interval; allowed: one poll period + 48 ms of chunk writing
 LOSS_MARGIN_S = POLL_PERIOD_S + 0.048
-
-
 _STORED = re.compile(r"(\d+) of (\d+) messages reached the disk")
 
 

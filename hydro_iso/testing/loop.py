@@ -23,11 +23,7 @@ from hydro_iso.runner import processes
 from hydro_iso.testing.evidence import LOOP_TOPICS, Observation
 
 PROBE_RT_PRIORITY = 20  # below the nodes' SCHED_FIFO 26-30 (nodes.spin.ROLE_RT_PRIORITY)
-
-
 STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of the loop's nodes before SIGTERM/SIGKILL
-
-
 RESTART_TIMEOUT_S = 60.0  # a (re)started node's imports alone took 10-20 s at load 15-20
 
 

@@ -1,4 +1,7 @@
-"""Fault supervision of the loop nodes, without ROS or physics (unit-testable).
+"""The plant's safety watchdog and the drop counts of the loop, without ROS or physics.
+
+Used by the plant node and by the offline loop (:func:`hydro_iso.core.loop.simulate` with
+faults), so both hold, time out and ramp the valve current the same way.
 
 * :class:`CommandHold` (plant): latches the newest valve command at every sample instant (the
   DAC update) and holds it over the sample.  If no new command has arrived for more than
@@ -21,10 +24,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-
-#: /diagnostics: periodic rate, and the least spacing of the immediate reports of a change [s]
-DIAG_PERIOD_S = 1.0
-DIAG_MIN_SPACING_S = 0.5
 
 #: Watchdog defaults (the plant's ``watchdog_timeout_s`` and ``watchdog_ramp_s``), from the
 #: physics (README, "Faults, bad input and safe state"; :mod:`hydro_iso.testing.hold_bound`):
@@ -115,6 +114,11 @@ class CommandHold:
         self.newest_a = current_a
         self.received_ns = received_ns
         return ""
+
+    def start_run(self, first_stamp_ns: int) -> None:
+        """The plant's first sample is stamped ``first_stamp_ns``: labelled commands answering
+        an earlier one answer another plant process (dropped)."""
+        self.run_start_ns = first_stamp_ns
 
     def disable(self) -> None:
         """Force the safe state: ramp to zero, ignore commands until :meth:`enable`."""
