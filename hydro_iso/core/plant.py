@@ -28,9 +28,8 @@ from typing import Any, Literal, NamedTuple, Protocol
 import numpy as np
 import scipy.linalg
 
+from hydro_iso.core.arrays import FloatArray
 from hydro_iso.core.params import PlantParams
-
-FloatArray = np.ndarray
 
 
 class GroundSample(NamedTuple):
