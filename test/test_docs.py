@@ -56,7 +56,7 @@ def test_readme_topic_table_qos_is_the_code_s() -> None:
     (a /clock depth of 100 there while the code has 1000 was one of issue 12's drifts)."""
     from hydro_iso.nodes import qos
 
-    sample = (qos.sample_writer_qos(), qos.sample_qos())  # (writer, the loop's readers)
+    sample = (qos.sample_qos(), qos.sample_qos())  # (writer, the loop's readers)
     profiles = {"/ground/imu": sample, "/joint_states": sample,
                 "/valve/commands": (qos.command_qos(), None), "/actuator/pressure_a": sample,
                 "/sim/ground": sample, "/sim/machine": sample, "/machine/imu": sample,

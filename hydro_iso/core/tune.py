@@ -30,14 +30,13 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
+from hydro_iso.core.arrays import ComplexArray, FloatArray
 from hydro_iso.core.control import controller_tf, eval_poly
 from hydro_iso.core.damping import damping_tf
 from hydro_iso.core.damping import enabled as damping_enabled
 from hydro_iso.core.lti import accel_row, plant_response, poles_from_matrices, sensor_chain
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams, with_changes
 from hydro_iso.core.plant import LinearPlant
-
-FloatArray = np.ndarray
 
 #: uncertain parameter -> PlantParams field
 UNCERTAIN: dict[str, str] = {
@@ -103,19 +102,19 @@ class PlantSet:
     rate_hz: float
     grid_hz: FloatArray
     target_hz: FloatArray
-    yi: FloatArray  # (P, F) stroke per ampere on the grid
-    yg_t: FloatArray  # (P, K) stroke per ground at the targets
-    yi_t: FloatArray  # (P, K)
-    uc_t: FloatArray  # (K,) command per ground at the targets
+    yi: ComplexArray  # (P, F) stroke per ampere on the grid
+    yg_t: ComplexArray  # (P, K) stroke per ground at the targets
+    yi_t: ComplexArray  # (P, K)
+    uc_t: ComplexArray  # (K,) command per ground at the targets
     phi: FloatArray  # (P, n, n)
     g_hold: FloatArray  # (P, n)
     # the grid for the peak and the amplification (and the machine acceleration for damping)
-    yg: FloatArray  # (P, F) stroke per ground
-    ai: FloatArray  # (P, F) machine acceleration per ampere
-    ag: FloatArray  # (P, F) machine acceleration per ground
-    ai_t: FloatArray  # (P, K)
-    ag_t: FloatArray  # (P, K)
-    uc: FloatArray  # (F,) command per ground
+    yg: ComplexArray  # (P, F) stroke per ground
+    ai: ComplexArray  # (P, F) machine acceleration per ampere
+    ag: ComplexArray  # (P, F) machine acceleration per ground
+    ai_t: ComplexArray  # (P, K)
+    ag_t: ComplexArray  # (P, K)
+    uc: ComplexArray  # (F,) command per ground
     passive: FloatArray  # (P, F) |T| of the passive mount
     accel_rows: FloatArray  # (P, n) machine acceleration on the plant state
 
@@ -196,8 +195,9 @@ def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True,
         dmp = eval_poly(db, zinv) / eval_poly(da, zinv)
         return drv * zinv * ce, drv * zinv * cff, drv * zinv * dmp
 
-    def transmissibility(yg: FloatArray, yi: FloatArray, ag: FloatArray, ai: FloatArray,
-                         uc: FloatArray, f: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def transmissibility(yg: ComplexArray, yi: ComplexArray, ag: ComplexArray,
+                         ai: ComplexArray, uc: ComplexArray, f: FloatArray
+                         ) -> tuple[ComplexArray, ComplexArray]:
         dce, dff, ddm = (x[None, :] for x in parts(f))
         loop = dce * ktp * yi + ddm * ai
         current = ((dce + dff) * uc[None, :] - dce * ktp * yg - ddm * ag) / (1.0 + loop)

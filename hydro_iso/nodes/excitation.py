@@ -98,11 +98,10 @@ class Excitation(InputGuard, SchemaNode):
         """The valve current [A] answering sample k of the run."""
         return float(self.table[k % self.table.size]) if 0 <= k < self.n_samples else 0.0
 
-    def _on_joint_states(self, msg: bytes | JointState) -> None:
+    def _on_joint_states(self, msg: bytes) -> None:
         topic = contract.JOINT_STATES.name
         try:
-            j = (wire.joint_values(msg, contract.ACTUATOR_JOINT) if isinstance(msg, bytes)
-                 else convert.joint_values(msg, contract.ACTUATOR_JOINT))
+            j = wire.joint_values(msg, contract.ACTUATOR_JOINT)
         except convert.ConversionError as err:
             self._reject(topic, str(err))
             return

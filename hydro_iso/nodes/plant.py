@@ -255,12 +255,11 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                                 round(self.loop_params.substeps))
         lockstep = self.mode == "lockstep"
         sq = qos.sample_qos(lockstep)
-        wq = qos.sample_writer_qos(lockstep)
-        self._js_pub = self.create_publisher(JointState, contract.JOINT_STATES.name, wq)
-        self._pa_pub = self.create_publisher(FluidPressure, contract.PRESSURE_A.name, wq)
-        self._pb_pub = self.create_publisher(FluidPressure, contract.PRESSURE_B.name, wq)
-        self._machine_pub = self.create_publisher(JointState, contract.SIM_MACHINE.name, wq)
-        self._macc_pub = self.create_publisher(Imu, contract.MACHINE_IMU.name, wq)
+        self._js_pub = self.create_publisher(JointState, contract.JOINT_STATES.name, sq)
+        self._pa_pub = self.create_publisher(FluidPressure, contract.PRESSURE_A.name, sq)
+        self._pb_pub = self.create_publisher(FluidPressure, contract.PRESSURE_B.name, sq)
+        self._machine_pub = self.create_publisher(JointState, contract.SIM_MACHINE.name, sq)
+        self._macc_pub = self.create_publisher(Imu, contract.MACHINE_IMU.name, sq)
         self._macc = Accelerometer(self.machine_sensor.sensor(), self.dt_s)
         self._clock_pub = (self.create_publisher(Clock, "/clock", qos.clock_qos())
                            if lockstep else None)
@@ -323,11 +322,10 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
 
     # -- inputs -------------------------------------------------------------------------------
 
-    def _on_command(self, msg: bytes | Float64MultiArray) -> None:
+    def _on_command(self, msg: bytes) -> None:
         now = time.perf_counter_ns()
         try:
-            cmd = (wire.command_value(msg) if isinstance(msg, bytes)
-                   else convert.command_value(msg))
+            cmd = wire.command_value(msg)
         except convert.ConversionError as err:
             self._reject(contract.VALVE_COMMANDS.name, str(err))
             return
@@ -355,13 +353,12 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                         self._latency_ns.setdefault(row, latency)
                 self._latency_window.append(latency / 1e3)
 
-    def _on_ground(self, msg: bytes | JointState) -> None:
+    def _on_ground(self, msg: bytes) -> None:
         if self.ground_input == "none":
             return
         topic = contract.SIM_GROUND.name
         try:
-            stamp, g = (wire.ground_sample(msg) if isinstance(msg, bytes)
-                        else convert.ground_sample(msg))
+            stamp, g = wire.ground_sample(msg)
         except convert.ConversionError as err:
             self._reject(topic, str(err))
             return
@@ -497,10 +494,9 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                     return
             self._report_lockstep()
 
-    def _on_recorder_progress(self, msg: bytes | Clock) -> None:
+    def _on_recorder_progress(self, msg: bytes) -> None:
         try:
-            recorded_ns = (wire.clock_ns(msg) if isinstance(msg, bytes)
-                           else convert.from_time(msg.clock))
+            recorded_ns = wire.clock_ns(msg)
         except convert.ConversionError as err:
             self._reject(contract.RECORDER_PROGRESS.name, str(err))
             return

@@ -2,8 +2,10 @@
 """QoS of every topic, chosen once (the README topic table; the reasons: docs/realtime.md).
 
 * Sample streams (``/joint_states``, ``/ground/imu``, ``/sim/*``, pressures): RELIABLE,
-  KEEP_LAST 10 for the readers, KEEP_LAST :data:`SAMPLE_WRITER_DEPTH` (1000) for the realtime
-  writers (what a starved reliable reader can still get retransmitted), VOLATILE.  On one host
+  KEEP_LAST 10, VOLATILE.  (Writers keeping 1000 samples, so that a recorder starved of CPU
+  could get its lost datagrams retransmitted, were tried and taken back: at load 4-6 the loop's
+  isolation in the 1 kHz bench fell to 12.6 and 0.4 % in two of three runs, likely the
+  retransmissions' cost in the plant's SCHED_FIFO middleware threads.)  On one host
   a reliable writer costs no extra latency while nothing is lost, and a recorder gets complete
   series; KEEP_LAST keeps a slow reader from ever blocking the 1 kHz writer (it loses the
   oldest samples instead).  A best-effort reader (e.g. ``ros2 topic echo --qos-reliability
@@ -17,19 +19,31 @@
   ~700 steps/s and the plant waits at exit until its samples are acknowledged).  10000 would
   cost a factor 3 in lockstep speed (Fast DDS), 1000 costs nothing measurable.
 * ``/diagnostics``: RELIABLE, KEEP_LAST 10 (the ROS default, as diagnostic_aggregator expects).
+* ``/recorder/progress`` (the recorder's lockstep flow control to the plant): as
+  ``/valve/commands``, only the newest matters.
+
+The one conversion between rclpy profiles and the bag layer's pure-data
+:class:`~hydro_iso.bag.qos.Qos` (what a bag stores per publisher) is here too:
+:func:`from_rclpy` (the recorder, offered profiles) and :func:`to_rclpy` (the player's
+publishers, the recorder's subscriptions).
 """
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from typing import Any
+
+from rclpy.duration import Duration
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+from hydro_iso.bag.qos import INFINITE_NS, Qos
 
 SAMPLE_DEPTH = 10
-#: History of a realtime sample writer [samples]: what a reliable reader that was starved of CPU
-#: (the recorder behind three SCHED_FIFO loop nodes on 2 cores) can still get retransmitted.
-#: With the writers at 10, 1 kHz bench runs at load 8-9 lost 5083 and 420 samples in the
-#: recorder; at 1000 (1 s), 2 and 0.  Costs memory only (~0.2 MB per topic): a KEEP_LAST writer
-#: overwrites its oldest sample, it never blocks.
-SAMPLE_WRITER_DEPTH = 1000
 LOCKSTEP_DEPTH = 1000
 
 
@@ -40,15 +54,6 @@ def sample_qos(lockstep: bool = False) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SAMPLE_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-
-
-def sample_writer_qos(lockstep: bool = False) -> QoSProfile:
-    """Writers of the sample streams: :func:`sample_qos` with a history of
-    :data:`SAMPLE_WRITER_DEPTH` in realtime."""
-    profile = sample_qos(lockstep)
-    if not lockstep:
-        profile.depth = SAMPLE_WRITER_DEPTH
-    return profile
 
 
 def command_qos(lockstep: bool = False) -> QoSProfile:
@@ -65,6 +70,11 @@ def clock_qos() -> QoSProfile:
     return _lockstep()
 
 
+def progress_qos() -> QoSProfile:
+    """``/recorder/progress``: the newest recorded ``/clock`` (the plant waits for it)."""
+    return command_qos()
+
+
 def diagnostics_qos() -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE,
@@ -75,3 +85,43 @@ def _lockstep() -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def from_rclpy(profile: QoSProfile) -> Qos:
+    """The bag layer's :class:`Qos` of an rclpy (offered) profile; durations saturate at
+    :data:`~hydro_iso.bag.qos.INFINITE_NS`."""
+
+    def ns(duration: Any) -> int:
+        value = int(duration.nanoseconds)
+        return INFINITE_NS if value >= INFINITE_NS else value
+
+    return Qos(
+        history=HistoryPolicy(profile.history).name.lower(),
+        depth=int(profile.depth),
+        reliability=ReliabilityPolicy(profile.reliability).name.lower(),
+        durability=DurabilityPolicy(profile.durability).name.lower(),
+        deadline_ns=ns(profile.deadline),
+        lifespan_ns=ns(profile.lifespan),
+        liveliness=LivelinessPolicy(profile.liveliness).name.lower(),
+        liveliness_lease_duration_ns=ns(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def to_rclpy(qos: Qos, depth: int) -> QoSProfile:
+    """An rclpy KEEP_LAST ``depth`` profile with the policies of ``qos`` (unknown or system
+    default -> rclpy's default; infinite or zero durations -> none)."""
+    profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth)
+    if qos.reliability in ("reliable", "best_effort"):
+        profile.reliability = ReliabilityPolicy[qos.reliability.upper()]
+    if qos.durability in ("volatile", "transient_local"):
+        profile.durability = DurabilityPolicy[qos.durability.upper()]
+    if qos.liveliness in ("automatic", "manual_by_topic"):
+        profile.liveliness = LivelinessPolicy[qos.liveliness.upper()]
+    if 0 < qos.deadline_ns < INFINITE_NS:
+        profile.deadline = Duration(nanoseconds=qos.deadline_ns)
+    if 0 < qos.lifespan_ns < INFINITE_NS:
+        profile.lifespan = Duration(nanoseconds=qos.lifespan_ns)
+    if 0 < qos.liveliness_lease_duration_ns < INFINITE_NS:
+        profile.liveliness_lease_duration = Duration(nanoseconds=qos.liveliness_lease_duration_ns)
+    return profile

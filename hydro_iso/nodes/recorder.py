@@ -52,13 +52,6 @@ from rclpy.duration import Duration
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    LivelinessPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
@@ -70,13 +63,13 @@ from hydro_iso.bag.metadata import BagMetadata
 from hydro_iso.bag.options import RecorderConfig, add_record_arguments, record_config
 from hydro_iso.bag.qos import Qos, adapt_request
 from hydro_iso.bag.writer import BagStorageError, BagWriter, TopicSpec, WriteFailure
+from hydro_iso.nodes import qos
 
 try:
     from rclpy._rclpy_pybind11 import RCLError
 except ImportError:  # pragma: no cover - other rclpy builds
     RCLError = RuntimeError
 
-_INFINITE_NS = 2**63 - 1
 CLOCK_TOPIC = "/clock"
 
 
@@ -130,26 +123,6 @@ def import_message_type(type_name: str) -> Any:
         raise ImportError(f"{type_name} not found in {module.__name__}") from err
 
 
-def qos_from_rclpy(profile: QoSProfile) -> Qos:
-    """Convert an rclpy offered QoS profile into the bag layer's :class:`Qos`."""
-
-    def ns(duration: Any) -> int:
-        value = int(duration.nanoseconds)
-        return _INFINITE_NS if value >= _INFINITE_NS else value
-
-    return Qos(
-        history=HistoryPolicy(profile.history).name.lower(),
-        depth=int(profile.depth),
-        reliability=ReliabilityPolicy(profile.reliability).name.lower(),
-        durability=DurabilityPolicy(profile.durability).name.lower(),
-        deadline_ns=ns(profile.deadline),
-        lifespan_ns=ns(profile.lifespan),
-        liveliness=LivelinessPolicy(profile.liveliness).name.lower(),
-        liveliness_lease_duration_ns=ns(profile.liveliness_lease_duration),
-        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
-    )
-
-
 class RecorderNode(Node):
     """Records the selected topics into ``config.bag_dir`` until :meth:`stop`."""
 
@@ -174,10 +147,7 @@ class RecorderNode(Node):
         self._skipped: set[str] = {contract.RECORDER_PROGRESS.name}  # our own flow control
         # lockstep flow control: the newest /clock written, told to the plant (see the module doc)
         self._progress_pub = self.create_publisher(
-            Clock, contract.RECORDER_PROGRESS.name,
-            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE))
+            Clock, contract.RECORDER_PROGRESS.name, qos.progress_qos())
         self._clock_written: bytes | None = None
         self._from_executor: deque[tuple[int, bytes, int]] = deque()
         self._stop = threading.Event()
@@ -360,7 +330,7 @@ class RecorderNode(Node):
             self.get_logger().warning(f"not recording {name}: type {type_name} ({err})")
             self._skipped.add(name)
             return
-        profiles = tuple(qos_from_rclpy(o.qos_profile) for o in offers)
+        profiles = tuple(qos.from_rclpy(o.qos_profile) for o in offers)
         type_hash = next((str(o.topic_type_hash) for o in offers
                           if o.topic_type_hash.version > 0), "")
         try:
@@ -372,19 +342,15 @@ class RecorderNode(Node):
             self._skipped.add(name)
             return
         reliability, durability = adapt_request(profiles)
-        qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=self.config.depth,
-            reliability=ReliabilityPolicy[reliability.upper()],
-            durability=DurabilityPolicy[durability.upper()],
-        )
+        request = qos.to_rclpy(Qos(reliability=reliability, durability=durability,
+                                   liveliness="system_default"), self.config.depth)
         queue = self._from_executor
 
         def from_executor(msg: bytes) -> None:  # only runs under executors ignoring our group
             queue.append((tid, msg, time.time_ns()))
 
         sub = self.create_subscription(
-            msg_type, name, from_executor, qos, raw=True, callback_group=self._group
+            msg_type, name, from_executor, request, raw=True, callback_group=self._group
         )
         self._recorded[name] = _Recorded(tid, name, msg_type, sub, publishers=len(offers))
         self.get_logger().info(f"recording {name} [{type_name}] {reliability}/{durability}")
@@ -424,14 +390,6 @@ class RecorderNode(Node):
         self._diag_pub.publish(msg)
 
 
-#: SCHED_FIFO priority of the recorder's middleware threads (receiving datagrams into the
-#: reader queues: a few us per message), just below the plant (30): starved behind the loop
-#: nodes at the recorder's own 20, they lost datagrams that the writers could no longer
-#: retransmit (1 kHz bench at load 6-11: 42088 and 32935 drops at 20, 0 and 43 at 29).  The
-#: take thread, which writes the bag, and the executor stay at the recorder's priority.
-RECEIVE_RT_PRIORITY = 29
-
-
 def _interrupt(signum: int, frame: object) -> None:
     """SIGTERM handler: stop like on Ctrl-C (rclpy installs none for a non-default context)."""
     raise KeyboardInterrupt
@@ -446,8 +404,7 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
     from hydro_iso.nodes.spin import default_rt_priority, set_realtime_priority
 
     priority = default_rt_priority("recorder")
-    receive = RECEIVE_RT_PRIORITY if priority > 0 else 0
-    problem = set_realtime_priority(receive) if receive > 0 else None
+    problem = set_realtime_priority(priority) if priority > 0 else None
     if problem is not None:
         print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
     context = Context()
@@ -458,10 +415,6 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
         print(f"hydro-iso record: {err}")
         context.try_shutdown()
         return 1
-    if problem is None and receive != priority:
-        # the middleware's threads (created above) keep ``receive``; this thread, the take
-        # thread it starts and the executor run at the recorder's own priority
-        set_realtime_priority(priority)
     executor = SingleThreadedExecutor(context=context)  # honours the recorder's callback group
     executor.add_node(node)
     previous = signal.signal(signal.SIGTERM, _interrupt)
