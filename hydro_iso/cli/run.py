@@ -52,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
                         help="run every node SCHED_FIFO N if permitted (0: normal scheduling; "
                              "default: each node's own, by role: plant 30, controller 28, "
-                             "ground emulator 26, recorder normal)")
+                             "ground emulator 26, recorder 20)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 

@@ -663,10 +663,9 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             # all writers (a killed reader is never acknowledged: it would cost 5x the wait)
             deadline = time.monotonic() + (ACK_TIMEOUT_S if self.mode == "lockstep"
                                            else REALTIME_ACK_TIMEOUT_S)
-            for pub in (self._js_pub, self._pa_pub, self._pb_pub, self._machine_pub,
-                        self._macc_pub, self._clock_pub):
+            for pub in self._entities:  # the publishers of a configured plant (none else)
                 left = deadline - time.monotonic()
-                if pub is not None and left > 0:
+                if hasattr(pub, "wait_for_all_acked") and left > 0:
                     pub.wait_for_all_acked(Duration(seconds=left))
 
 

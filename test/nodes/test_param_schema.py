@@ -76,9 +76,9 @@ def everything_document(tmp_path: Path) -> dict[str, Any]:
         vals = doc[role]["ros__parameters"]
         for name, (spec, default) in node_specs(role).items():
             vals[name] = other_value(spec, default)
-        # autostart stays: close() of a plant never configured fails (AttributeError _js_pub)
+        # (autostart takes its other value, false: the plant is closed without being configured)
         keep = {"plant": {"ground_input": "none", "rate_hz": 1000.0, "duration_s": 3.0,
-                          "steady_start_s": 1.5, "rt_priority": 0, "autostart": True},
+                          "steady_start_s": 1.5, "rt_priority": 0},
                 "controller": {"control_rate_hz": 1000.0, "accel_rate_hz": 1000.0,
                                "rt_priority": 0},
                 "ground_emulator": {"accel_rate_hz": 1000.0, "case": "case2", "ground_bag": "",
