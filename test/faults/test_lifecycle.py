@@ -13,7 +13,7 @@ from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.parameter import Parameter
 
-from hydro_iso.nodes import convert
+from hydro_iso.nodes import wire
 
 pytestmark = pytest.mark.ros
 
@@ -64,16 +64,16 @@ def test_transitions_over_the_lifecycle_services(ros_context: Any) -> None:
         assert transition(Transition.TRANSITION_CONFIGURE) and state() == "inactive"
         assert transition(Transition.TRANSITION_ACTIVATE) and state() == "active"
         assert spin_until(ex, lambda: plant.k >= 50), "loop did not start when activated"
-        plant._on_command(convert.command_msg(0.01, None))
+        plant._on_command(wire.command_bytes(0.01))
         assert spin_until(ex, lambda: plant.hold.output_a == 0.01, 1.0)
         samples = plant.k
         assert transition(Transition.TRANSITION_DEACTIVATE) and state() == "inactive"
         assert spin_until(ex, lambda: plant.hold.output_a == 0.0, 1.0), "valve not ramped to 0"
-        plant._on_command(convert.command_msg(0.01, None))  # ignored while inactive
+        plant._on_command(wire.command_bytes(0.01))  # ignored while inactive
         assert spin_until(ex, lambda: plant.k > samples + 100, 2.0)  # physics runs on
         assert plant.hold.output_a == 0.0
         assert transition(Transition.TRANSITION_ACTIVATE) and state() == "active"
-        plant._on_command(convert.command_msg(0.005, None))
+        plant._on_command(wire.command_bytes(0.005))
         assert spin_until(ex, lambda: plant.hold.output_a == 0.005, 1.0)
         assert transition(Transition.TRANSITION_DEACTIVATE)
         assert transition(Transition.TRANSITION_CLEANUP) and state() == "unconfigured"

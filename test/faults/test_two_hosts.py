@@ -1,6 +1,10 @@
 """Two hosts: the controller in one network namespace, plant and ground emulator in another,
 joined by a veth pair (10.231.0.1/30 - 10.231.0.2/30, made and removed here); the loop closes
-over DDS (Fast DDS multicast across the veth, ROS_STATIC_PEERS as well)."""
+over DDS (Fast DDS multicast across the veth, ROS_STATIC_PEERS as well).  The nodes schedule
+themselves by role, as under ``ros2 run``: at normal scheduling (``HYDRO_ISO_RT_PRIORITY=0``,
+as this test had) 48-59 % of the samples were answered whenever anything else ran (a
+realtime bench beside it, or the suite's own load in CI); at the role priorities the test
+held its > 90 % bound in 4 of 4 runs, one of them beside a realtime bench."""
 
 from __future__ import annotations
 
@@ -72,8 +76,7 @@ def test_loop_closes_across_two_network_namespaces(namespaces: dict[str, str],
     def env(side: str) -> dict[str, str]:
         other = ADDR["b" if side == "a" else "a"]
         return {**os.environ, "ROS_DOMAIN_ID": str(domain_id),
-                "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": other,
-                "HYDRO_ISO_RT_PRIORITY": "0"}
+                "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": other}
 
     def start(name: str, side: str) -> processes.NodeProcess:
         argv = ["ip", "netns", "exec", namespaces[side],
