@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -401,8 +402,15 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
     The calling thread (and so the middleware's threads created after it) runs SCHED_FIFO at
     the recorder's role priority, below the loop nodes (:data:`~hydro_iso.nodes.spin.
     ROLE_RT_PRIORITY`), where permitted."""
-    from hydro_iso.nodes.spin import default_rt_priority, set_realtime_priority
+    from hydro_iso.nodes.spin import (
+        choose_recorder_transports,
+        default_rt_priority,
+        set_realtime_priority,
+    )
 
+    transports = choose_recorder_transports(os.environ)
+    if transports is not None:
+        print(f"hydro-iso record: transports {transports}", file=sys.stderr)
     priority = default_rt_priority("recorder")
     problem = set_realtime_priority(priority) if priority > 0 else None
     if problem is not None:

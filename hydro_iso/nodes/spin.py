@@ -83,6 +83,11 @@ STATIC_PEERS_ENV = "ROS_STATIC_PEERS"
 REALTIME_TRANSPORTS = "UDPv4"
 #: rmw_fastrtps's LOCALHOST set-up tries this many participant ports on 127.0.0.1
 LOCALHOST_PEERS_RANGE = 32
+#: UDP receive buffer of the recorder's sockets [B] (capped at ``net.core.rmem_max``).  With the
+#: OS default (212992 B, a few hundred datagrams, ~30 ms of a realtime run's traffic) the
+#: recorder, starved behind the SCHED_FIFO loop, overflowed it (the kernel's RcvbufErrors) and
+#: lost samples that the KEEP_LAST 10 writers could no longer retransmit.
+RECORDER_RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
 RT_PRIORITY_ENV = "HYDRO_ISO_RT_PRIORITY"
 #: SCHED_FIFO priority of each loop node's process by role.  The plant is the loop's clock (as
 #: hardware would be) and above the others; the controller is on the critical path (it must
@@ -250,25 +255,38 @@ class ProcessSetup:
         return f"process: {sched} ({self.role}), transports {transports}"
 
 
-def localhost_udp_profile() -> str:
+def localhost_udp_profile(shared_memory: bool = False, receive_buffer_bytes: int = 0) -> str:
     """A Fast DDS XML profile (the default participant profile) equal to rmw_fastrtps's
     ``LOCALHOST`` discovery but with UDPv4 on 127.0.0.1 as the only transport: no multicast,
     127.0.0.1 as the initial peer over as many participant ports as rmw_fastrtps tries, so it
-    finds and is found by every participant of this host that uses ``LOCALHOST``."""
+    finds and is found by every participant of this host that uses ``LOCALHOST``.
+
+    Args:
+        shared_memory: also the shared-memory transport (as rmw_fastrtps's own set-up).
+        receive_buffer_bytes: the UDP sockets' receive buffer (0: the OS default).
+    """
     lo = "<locator><udpv4><address>127.0.0.1</address></udpv4></locator>"
+    buffer = (f"\n      <receiveBufferSize>{receive_buffer_bytes}</receiveBufferSize>"
+              if receive_buffer_bytes > 0 else "")
+    shm_descriptor = ("""
+    <transport_descriptor>
+      <transport_id>hydro_iso_shm</transport_id>
+      <type>SHM</type>
+    </transport_descriptor>""" if shared_memory else "")
+    shm_use = "<transport_id>hydro_iso_shm</transport_id>" if shared_memory else ""
     return f"""<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <transport_descriptors>
+  <transport_descriptors>{shm_descriptor}
     <transport_descriptor>
       <transport_id>hydro_iso_udp_localhost</transport_id>
       <type>UDPv4</type>
       <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
-      <maxInitialPeersRange>{LOCALHOST_PEERS_RANGE}</maxInitialPeersRange>
+      <maxInitialPeersRange>{LOCALHOST_PEERS_RANGE}</maxInitialPeersRange>{buffer}
     </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="hydro_iso_udp_localhost" is_default_profile="true">
     <rtps>
-      <userTransports><transport_id>hydro_iso_udp_localhost</transport_id></userTransports>
+      <userTransports>{shm_use}<transport_id>hydro_iso_udp_localhost</transport_id></userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
       <builtin>
         <metatrafficUnicastLocatorList>{lo}</metatrafficUnicastLocatorList>
@@ -280,17 +298,44 @@ def localhost_udp_profile() -> str:
 """
 
 
-def write_localhost_udp_profile(folder: Path | None = None) -> Path:
+def write_localhost_udp_profile(folder: Path | None = None, shared_memory: bool = False,
+                                receive_buffer_bytes: int = 0) -> Path:
     """:func:`localhost_udp_profile` in a file named after its content (written atomically)."""
-    text = localhost_udp_profile()
+    text = localhost_udp_profile(shared_memory, receive_buffer_bytes)
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
     folder = Path(tempfile.gettempdir()) if folder is None else folder
-    path = folder / f"hydro_iso_fastdds_udp_localhost_{digest}.xml"
+    path = folder / f"hydro_iso_fastdds_localhost_{digest}.xml"
     if not path.is_file() or path.read_text(encoding="utf-8") != text:
         tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
     return path
+
+
+def max_receive_buffer_bytes(wanted: int = RECORDER_RECEIVE_BUFFER_BYTES) -> int:
+    """``wanted``, or the kernel's ``net.core.rmem_max`` if that is smaller (Fast DDS fails a
+    transport whose buffer the kernel caps); 0 if it cannot be read."""
+    try:
+        limit = int(Path("/proc/sys/net/core/rmem_max").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 0
+    return min(wanted, limit)
+
+
+def choose_recorder_transports(env: MutableMapping[str, str]) -> str | None:
+    """Under ``LOCALHOST`` (and unless the environment chooses transports or a profile), the
+    recorder's participant is rmw_fastrtps's own (shared memory + UDP on this host) with a UDP
+    receive buffer of :data:`RECORDER_RECEIVE_BUFFER_BYTES`; returns what was chosen."""
+    if (env.get(TRANSPORTS_ENV) or env.get(PROFILES_ENV) or env.get(STATIC_PEERS_ENV)
+            or env.get(RANGE_ENV, "").strip() != "LOCALHOST"):
+        return None
+    size = max_receive_buffer_bytes()
+    if size <= 0:
+        return None
+    env[PROFILES_ENV] = str(write_localhost_udp_profile(shared_memory=True,
+                                                        receive_buffer_bytes=size))
+    env[RANGE_ENV] = "SYSTEM_DEFAULT"
+    return f"SHM + UDPv4 on 127.0.0.1 (LOCALHOST), UDP receive buffer {size} B"
 
 
 def choose_transports(mode: Any, env: MutableMapping[str, str]) -> str | None:

@@ -480,3 +480,36 @@ def test_a_plain_node_process_schedules_itself_by_role(domain_id: int, tmp_path:
             assert not any(n.startswith("dds.shm") for n in names), names
         finally:
             assert proc.stop() == 0, proc.output()
+
+
+def test_the_recorder_gets_a_deep_udp_receive_buffer_under_localhost(tmp_path: Path) -> None:
+    """Under LOCALHOST the recorder keeps rmw_fastrtps's transports (shared memory + UDP on
+    127.0.0.1) but with a UDP receive buffer of RECORDER_RECEIVE_BUFFER_BYTES (capped at the
+    kernel's rmem_max); the user's own choice and other ranges are left alone."""
+    from hydro_iso.nodes import spin
+
+    env = {spin.RANGE_ENV: "LOCALHOST"}
+    chosen = spin.choose_recorder_transports(env)
+    size = spin.max_receive_buffer_bytes()
+    if size <= 0:
+        assert chosen is None
+        pytest.skip("net.core.rmem_max not readable")
+    assert chosen is not None and f"{size} B" in chosen
+    assert 0 < size <= spin.RECORDER_RECEIVE_BUFFER_BYTES
+    assert env[spin.RANGE_ENV] == "SYSTEM_DEFAULT"
+    profile = Path(env[spin.PROFILES_ENV]).read_text()
+    assert profile == spin.localhost_udp_profile(shared_memory=True, receive_buffer_bytes=size)
+    assert f"<receiveBufferSize>{size}</receiveBufferSize>" in profile
+    assert "<type>SHM</type>" in profile and "<type>UDPv4</type>" in profile
+    import xml.etree.ElementTree as ET
+    root = ET.fromstring(profile.split("?>", 1)[1])
+    ns = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    used = [e.text for e in root.findall(".//p:userTransports/p:transport_id", ns)]
+    declared = [e.text for e in root.findall(".//p:transport_descriptor/p:transport_id", ns)]
+    assert used == declared == ["hydro_iso_shm", "hydro_iso_udp_localhost"]
+    for kept in ({spin.RANGE_ENV: "SUBNET"}, {},
+                 {spin.RANGE_ENV: "LOCALHOST", spin.TRANSPORTS_ENV: "UDPv4"},
+                 {spin.RANGE_ENV: "LOCALHOST", spin.PROFILES_ENV: str(tmp_path / "mine.xml")},
+                 {spin.RANGE_ENV: "LOCALHOST", spin.STATIC_PEERS_ENV: "10.0.0.2"}):
+        before = dict(kept)
+        assert spin.choose_recorder_transports(kept) is None and kept == before
