@@ -214,7 +214,6 @@ def _loop_run(mode: str, rate_hz: float, controller: str, seconds: float, domain
               env: dict[str, str] | None = None) -> Any:
     """``hydro-iso run case2`` (a :class:`~hydro_iso.runner.closed_loop.RunOutcome`); logs kept in
     ``work``."""
-    from dataclasses import replace
 
     from hydro_iso.runner.closed_loop import RunOptions, run_closed_loop
 
@@ -225,10 +224,6 @@ def _loop_run(mode: str, rate_hz: float, controller: str, seconds: float, domain
         controller=controller, record=record, work_dir=work, timeout_s=limit_s,
         env={**(env or {}), "ROS_DOMAIN_ID": str(domain),
              "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}))  # scheduling: the nodes' roles
-    if out.error and out.error.startswith("plant exited early (0)") and out.summary is not None:
-        # run_closed_loop's poll can see the plant gone between its two checks after a
-        # complete run (exit 0, every sample logged): not a failure
-        out = replace(out, error=None)
     return out
 
 

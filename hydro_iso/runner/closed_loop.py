@@ -240,13 +240,17 @@ def _run_processes(opts: RunOptions, work: Path, settings: Settings, case: Case,
                 cpu0 = (time.monotonic(), {p.name: p.cpu_s() for p in started})
             elif cpu0 is not None:  # the latest reading of each process before it exits
                 cpu_last = (time.monotonic(), {p.name: p.cpu_s() for p in started})
-            dead = [p for p in started if not p.running()]
+            # the plant itself ends the run (the loop's condition); its peers must not end
+            # before it (checking the plant here raced with its normal exit)
+            dead = [p for p in started if p is not plant and not p.running()]
             if dead:
                 error = f"{dead[0].name} exited early ({dead[0].returncode}):\n{dead[0].output()}"
                 break
             plant.wait(0.2)
         if plant.running() and error is None:
             error = f"plant did not finish within {limit:.0f} s:\n{plant.output()}"
+        elif error is None and plant.returncode not in (0, None):
+            error = f"plant exited with code {plant.returncode}:\n{plant.output()}"
         cpu = _cpu_percent(cpu0, cpu_last)
     finally:
         plant_first = [p for p in started if p.name == "plant"]
