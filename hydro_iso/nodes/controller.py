@@ -174,13 +174,20 @@ class Controller(InputGuard, SchemaNode):
                     f"{self.max_stamp_skew_s:g} s)")
         return ""
 
-    def _on_imu(self, msg: bytes) -> None:
-        topic = contract.GROUND_IMU.name
+    def _imu_sample(self, topic: str, msg: bytes) -> tuple[int, float] | None:
+        """(stamp [ns], acceleration [m/s^2]) of an Imu message, or None (counted, dropped)."""
         try:
-            stamp, accel = wire.imu_accel(msg)
+            return wire.imu_accel(msg)
         except convert.ConversionError as err:
             self._reject(topic, str(err))
+            return None
+
+    def _on_imu(self, msg: bytes) -> None:
+        topic = contract.GROUND_IMU.name
+        sample = self._imu_sample(topic, msg)
+        if sample is None:
             return
+        stamp, accel = sample
         if self.mode == "lockstep":
             self.lockstep.ground(stamp, accel)
             self._drain()
@@ -196,12 +203,10 @@ class Controller(InputGuard, SchemaNode):
             self._log_events()
 
     def _on_machine_imu(self, msg: bytes) -> None:
-        topic = contract.MACHINE_IMU.name
-        try:
-            stamp, accel = wire.imu_accel(msg)
-        except convert.ConversionError as err:
-            self._reject(topic, str(err))
+        sample = self._imu_sample(contract.MACHINE_IMU.name, msg)
+        if sample is None:
             return
+        stamp, accel = sample
         if self.mode == "lockstep":
             self.lockstep.machine(stamp, accel)
             self._drain()

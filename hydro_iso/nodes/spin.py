@@ -322,30 +322,42 @@ def max_receive_buffer_bytes(wanted: int = RECORDER_RECEIVE_BUFFER_BYTES) -> int
     return min(wanted, limit)
 
 
+def _user_chose_transports(env: Mapping[str, str]) -> bool:
+    """The environment picks the transports itself (a variable or a profile file)."""
+    return bool(env.get(TRANSPORTS_ENV) or env.get(PROFILES_ENV))
+
+
+def _localhost_profile_applies(env: Mapping[str, str]) -> bool:
+    """``LOCALHOST`` discovery without static peers: the case our own profile stands in for."""
+    return env.get(RANGE_ENV, "").strip() == "LOCALHOST" and not env.get(STATIC_PEERS_ENV)
+
+
+def _use_profile(env: MutableMapping[str, str], path: Path) -> None:
+    """Make ``path`` the default participant profile, with the range that lets it apply."""
+    env[PROFILES_ENV] = str(path)
+    env[RANGE_ENV] = "SYSTEM_DEFAULT"
+
+
 def choose_recorder_transports(env: MutableMapping[str, str]) -> str | None:
     """Under ``LOCALHOST`` (and unless the environment chooses transports or a profile), the
     recorder's participant is rmw_fastrtps's own (shared memory + UDP on this host) with a UDP
     receive buffer of :data:`RECORDER_RECEIVE_BUFFER_BYTES`; returns what was chosen."""
-    if (env.get(TRANSPORTS_ENV) or env.get(PROFILES_ENV) or env.get(STATIC_PEERS_ENV)
-            or env.get(RANGE_ENV, "").strip() != "LOCALHOST"):
+    if _user_chose_transports(env) or not _localhost_profile_applies(env):
         return None
     size = max_receive_buffer_bytes()
     if size <= 0:
         return None
-    env[PROFILES_ENV] = str(write_localhost_udp_profile(shared_memory=True,
-                                                        receive_buffer_bytes=size))
-    env[RANGE_ENV] = "SYSTEM_DEFAULT"
+    _use_profile(env, write_localhost_udp_profile(shared_memory=True, receive_buffer_bytes=size))
     return f"SHM + UDPv4 on 127.0.0.1 (LOCALHOST), UDP receive buffer {size} B"
 
 
 def choose_transports(mode: Any, env: MutableMapping[str, str]) -> str | None:
     """Set ``env`` up so that a realtime node uses UDPv4 only (see the module docstring);
     returns what was chosen (None: left to the environment or to Fast DDS)."""
-    if mode == "lockstep" or env.get(TRANSPORTS_ENV) or env.get(PROFILES_ENV):
+    if mode == "lockstep" or _user_chose_transports(env):
         return None
-    if env.get(RANGE_ENV, "").strip() == "LOCALHOST" and not env.get(STATIC_PEERS_ENV):
-        env[PROFILES_ENV] = str(write_localhost_udp_profile())
-        env[RANGE_ENV] = "SYSTEM_DEFAULT"
+    if _localhost_profile_applies(env):
+        _use_profile(env, write_localhost_udp_profile())
         return f"{REALTIME_TRANSPORTS} on 127.0.0.1 (LOCALHOST)"
     env[TRANSPORTS_ENV] = REALTIME_TRANSPORTS
     return REALTIME_TRANSPORTS
