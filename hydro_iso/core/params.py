@@ -513,6 +513,37 @@ class ProcessParams(Validated):
     rt_priority: int = p(0, "1", "SCHED_FIFO priority of this process's threads (0: normal "
                          "scheduling); default by role: plant 30, controller 28, "
                          "ground_emulator 26, or $HYDRO_ISO_RT_PRIORITY", 0, 99)
+    cpus: str = p("auto", "", "CPUs this process's threads may run on: a list such as "
+                  "'0,2-3' or '1' (a string: -p cpus:=\"'1'\"), 'all' (no pinning) or "
+                  "'auto' (by role, with SCHED_FIFO "
+                  "on 2 or more CPUs: the plant alone on the last CPU, the controller and "
+                  "ground emulator on the others, the recorder on any)")
+
+    def check_consistency(self) -> None:
+        cpu_list(self.cpus)
+
+
+def cpu_list(text: str) -> frozenset[int] | None:
+    """``'0,2-3'`` -> {0, 2, 3}; ``'all'`` and ``'auto'`` -> None (chosen elsewhere).
+
+    Raises:
+        ParameterError: not such a list.
+    """
+    word = text.strip()
+    if word in ("all", "auto"):
+        return None
+    cpus: set[int] = set()
+    for part in word.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            first, last = int(lo), int(hi if sep else lo)
+        except ValueError:
+            first, last = -1, -2
+        if not 0 <= first <= last:
+            raise ParameterError(f"cpus = {text!r}: expected 'auto', 'all' or a list of CPU "
+                                 "numbers such as '1' or '0,2-3'")
+        cpus.update(range(first, last + 1))
+    return frozenset(cpus)
 
 
 @dataclass(frozen=True)

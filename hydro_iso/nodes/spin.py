@@ -12,6 +12,10 @@ loop as ``hydro-iso run`` (which sets none of it):
   role's priority (every thread of the process is then moved); ``HYDRO_ISO_RT_PRIORITY=N`` in
   the environment sets the default of every node at once.  Without the permission (no root,
   no ``CAP_SYS_NICE``, ``ulimit -r`` 0) the node logs one warning and runs normally.
+* **CPUs** by role (:func:`role_cpus`, the ``cpus`` parameter, read-only): at SCHED_FIFO on 2
+  or more CPUs the plant runs alone on the last CPU, the controller and the ground emulator on
+  the others; the recorder may use any.  On this 2-core machine that cut the loop's CPU from
+  ~175 % to ~135 % of a core and held isolation under load (see :data:`ROLE_CPUS_NOTE`).
 * **Transport**: a realtime node uses Fast DDS's UDPv4 transport only, never shared memory
   (see :data:`REALTIME_TRANSPORTS`): unless ``FASTDDS_BUILTIN_TRANSPORTS`` or
   ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, it sets ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, and
@@ -49,7 +53,7 @@ import sys
 import tempfile
 import threading
 from collections.abc import Callable, Mapping, MutableMapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import FrameType
 from typing import Any, Protocol
@@ -63,7 +67,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok, try_shutdown
 
 from hydro_iso.config import ConfigError, read_yaml, ros_parameters
-from hydro_iso.core.params import ProcessParams
+from hydro_iso.core.params import ParameterError, ProcessParams, cpu_list
 from hydro_iso.nodes.params import NodeParameterError, SchemaMixin
 from hydro_iso.nodes.timing import PeriodStats, freeze_heap, steady_clock
 
@@ -99,6 +103,15 @@ RT_PRIORITY_ENV = "HYDRO_ISO_RT_PRIORITY"
 ROLE_RT_PRIORITY: Mapping[str, int] = {"plant": 30, "controller": 28, "ground_emulator": 26,
                                        "recorder": 20}
 RT_PRIORITY_PARAM = "rt_priority"
+CPUS_PARAM = "cpus"
+#: Why the plant has a CPU to itself (``hydro-iso bench --only realtime_1khz --seconds 10``,
+#: 2 cores, a nice 19 optimiser beside it, load 5-6, alternating runs): unpinned, isolation
+#: 42.6/31.5/34.2/55.7 % (offline 63.1), recorder drops in 3 of 4, plant wake-up p99
+#: 375-4576 us, CPU 172-178 %; plant on CPU 1 with the others on CPU 0 (recorder free):
+#: 60.6/59.9 %, 0 drops, p99 111-199 us, CPU 135-138 % (the plant's own threads stop migrating
+#: between the cores: its CPU fell from ~80 to ~45 %).  The plant and the controller on one CPU
+#: was worse than unpinned (e2e p99 15 ms): the controller answers while the plant publishes.
+ROLE_CPUS_NOTE = "plant alone on the last CPU; controller and ground emulator on the others"
 EXECUTOR_ENV = "HYDRO_ISO_EXECUTOR"  # events (default) | single, for comparisons
 GC_ENV = "HYDRO_ISO_GC"  # freeze (default) | manual | default
 GC_PERIOD_S = 0.1
@@ -247,12 +260,66 @@ class ProcessSetup:
     priority: int
     problem: str | None
     transports: str | None
+    allowed_cpus: frozenset[int] = frozenset()
+    """the CPUs the process was allowed to use when it started"""
+    cpus: frozenset[int] | None = None
+    """the CPUs it was pinned to (None: not pinned)"""
+
+    @property
+    def fifo(self) -> bool:
+        return self.priority > 0 and self.problem is None
 
     def describe(self) -> str:
-        sched = (f"SCHED_FIFO {self.priority}" if self.priority > 0 and self.problem is None
-                 else "normal scheduling")
+        sched = f"SCHED_FIFO {self.priority}" if self.fifo else "normal scheduling"
         transports = self.transports or os.environ.get(TRANSPORTS_ENV) or "Fast DDS default"
-        return f"process: {sched} ({self.role}), transports {transports}"
+        cpus = (f"CPUs {','.join(map(str, sorted(self.cpus)))}" if self.cpus is not None
+                else "any CPU")
+        return f"process: {sched} ({self.role}), {cpus}, transports {transports}"
+
+
+def role_cpus(role: str, allowed: frozenset[int], fifo: bool) -> frozenset[int] | None:
+    """The CPUs of ``cpus: auto`` (see :data:`ROLE_CPUS_NOTE`); None: no pinning (fewer than
+    2 CPUs, normal scheduling, or a role that may run anywhere)."""
+    if not fifo or len(allowed) < 2:
+        return None
+    last = max(allowed)
+    if role == "plant":
+        return frozenset({last})
+    if role in ("controller", "ground_emulator"):
+        return allowed - {last}
+    return None
+
+
+def resolve_cpus(text: str, role: str, allowed: frozenset[int], fifo: bool
+                 ) -> frozenset[int] | None:
+    """The ``cpus`` parameter's value as a set of CPUs (None: not pinned).
+
+    Raises:
+        ParameterError: not a CPU list, or CPUs this process may not use.
+    """
+    cpus = cpu_list(text)
+    if text.strip() == "auto":
+        return role_cpus(role, allowed, fifo)
+    if cpus is None:
+        return None
+    if not cpus <= allowed:
+        raise ParameterError(
+            f"{CPUS_PARAM} = {text!r}: this process may run on CPUs "
+            f"{','.join(map(str, sorted(allowed)))} only")
+    return cpus
+
+
+def set_process_cpus(cpus: frozenset[int]) -> None:
+    """Every thread of this process (and the threads it starts later) on ``cpus``."""
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    for tid in tids:
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except ProcessLookupError:  # the thread ended meanwhile
+            continue
 
 
 def localhost_udp_profile(shared_memory: bool = False, receive_buffer_bytes: int = 0) -> str:
@@ -373,7 +440,17 @@ def prepare_process(role: str, argv: Sequence[str]) -> ProcessSetup:
     priority = default_rt_priority(role)
     problem = set_realtime_priority(priority) if priority > 0 else None
     transports = choose_transports(requested_parameter(argv, role, "mode"), os.environ)
-    return ProcessSetup(role, priority, problem, transports)
+    allowed = frozenset(os.sched_getaffinity(0))
+    setup = ProcessSetup(role, priority, problem, transports, allowed)
+    text = requested_parameter(argv, role, CPUS_PARAM)
+    try:
+        cpus = resolve_cpus(text if isinstance(text, str) else "auto", role, allowed,
+                            setup.fifo)
+    except ParameterError:
+        return setup  # the node declares the parameter and reports it
+    if cpus is not None:  # before rclpy.init: every thread started later inherits it
+        set_process_cpus(cpus)
+    return replace(setup, cpus=cpus)
 
 
 class StopRequest:
@@ -455,17 +532,26 @@ def declare_rt_priority(node: Node, setup: ProcessSetup) -> None:
         NodeParameterError: the value is not an integer in 0-99.
     """
     if isinstance(node, SchemaMixin):
-        value = node.declare_schema(ProcessParams,
-                                    defaults={RT_PRIORITY_PARAM: setup.priority}).rt_priority
+        params = node.declare_schema(ProcessParams,
+                                     defaults={RT_PRIORITY_PARAM: setup.priority})
+        value, cpus_text = params.rt_priority, params.cpus
     else:
         value = int(node.declare_parameter(RT_PRIORITY_PARAM, setup.priority).value)
+        cpus_text = "auto"
     problem = setup.problem
     if value != setup.priority or (value > 0 and problem is None):
         # also the threads started before (e.g. numpy's BLAS threads at import)
         problem = set_process_priority(value)
-        setup = ProcessSetup(setup.role, value, problem, setup.transports)
+        setup = replace(setup, priority=value, problem=problem)
     if problem is not None and value > 0:
         node.get_logger().warning(f"{problem}; running with normal scheduling")
+    allowed = setup.allowed_cpus or frozenset(os.sched_getaffinity(0))
+    try:
+        cpus = resolve_cpus(cpus_text, setup.role, allowed, setup.fifo)
+    except ParameterError as err:
+        raise NodeParameterError(str(err)) from None
+    set_process_cpus(allowed if cpus is None else cpus)  # also threads started since
+    setup = replace(setup, allowed_cpus=allowed, cpus=cpus)
     node.get_logger().info(setup.describe())
 
 

@@ -78,15 +78,16 @@ def everything_document(tmp_path: Path) -> dict[str, Any]:
             vals[name] = other_value(spec, default)
         # (autostart takes its other value, false: the plant is closed without being configured)
         keep = {"plant": {"ground_input": "none", "rate_hz": 1000.0, "duration_s": 3.0,
-                          "steady_start_s": 1.5, "rt_priority": 0},
+                          "steady_start_s": 1.5, "rt_priority": 0, "cpus": "all"},
                 "controller": {"control_rate_hz": 1000.0, "accel_rate_hz": 1000.0,
-                               "rt_priority": 0},
+                               "rt_priority": 0, "cpus": "all"},
                 "ground_emulator": {"accel_rate_hz": 1000.0, "case": "case2", "ground_bag": "",
-                                    "motion_start": "immediate", "rt_priority": 0},
+                                    "motion_start": "immediate", "rt_priority": 0,
+                                    "cpus": "all"},
                 # a multisine the node's checks accept: whole samples per period, lines below
                 # Nyquist, current and pressure within what the valve holds
                 "excitation": {"rate_hz": 1000.0, "excitation_period_s": 1.5,
-                               "excitation_f_hi_hz": 400.0, "rt_priority": 0}}[role]
+                               "excitation_f_hi_hz": 400.0, "rt_priority": 0, "cpus": "all"}}[role]
         vals.update(keep)
         for name in ("log_file",):
             if name in vals:
@@ -169,7 +170,7 @@ def check_declared(node: Any, role: str, expected: dict[str, Any]) -> None:
 def test_shipped_yaml_goes_through_every_node_with_the_schema_types(
         params_node: Any, role: str) -> None:
     shipped = read_yaml(config_dir() / "hydro_iso.yaml")
-    expected = {**ros_parameters(shipped, role), "rt_priority": 0}
+    expected = {**ros_parameters(shipped, role), "rt_priority": 0, "cpus": "auto"}
     node = with_rt_priority(params_node(role, shipped), role)
     check_declared(node, role, expected)
 

@@ -445,10 +445,20 @@ def _thread_names(pid: int) -> list[str]:
     return out
 
 
+def _thread_cpus(pid: int) -> set[frozenset[int]]:
+    """The CPU affinity of every thread of process ``pid``."""
+    out = set()
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with contextlib.suppress(ProcessLookupError):
+            out.add(frozenset(os.sched_getaffinity(int(tid))))
+    return out
+
+
 def test_a_plain_node_process_schedules_itself_by_role(domain_id: int, tmp_path: Path) -> None:
     """``hydro_iso_plant --ros-args --params-file config/hydro_iso.yaml`` (nothing else, no
-    environment of hydro-iso run): every thread SCHED_FIFO at the plant's priority, UDPv4 only;
-    ``-p rt_priority:=0`` moves every thread back to normal scheduling."""
+    environment of hydro-iso run): every thread SCHED_FIFO at the plant's priority and (on 2 or
+    more CPUs) on the last CPU alone, UDPv4 only; ``-p rt_priority:=0`` moves every thread back
+    to normal scheduling on every CPU; ``-p cpus:=all`` keeps SCHED_FIFO without pinning."""
     from hydro_iso.config import config_dir
     from hydro_iso.nodes.spin import ROLE_RT_PRIORITY
 
@@ -463,9 +473,16 @@ def test_a_plain_node_process_schedules_itself_by_role(domain_id: int, tmp_path:
     base = [*processes.executable("hydro_iso_plant"), "--ros-args", "--params-file",
             str(config_dir() / "hydro_iso.yaml")]
     want = ROLE_RT_PRIORITY["plant"]
-    for extra, policies, line in (
-            ([], {(os.SCHED_FIFO, want)}, f"SCHED_FIFO {want} (plant), transports UDPv4"),
-            (["-p", "rt_priority:=0"], {(os.SCHED_OTHER, 0)}, "normal scheduling (plant)")):
+    allowed = frozenset(os.sched_getaffinity(0))
+    last = f"CPUs {max(allowed)}" if len(allowed) > 1 else "any CPU"
+    pinned = frozenset({max(allowed)}) if len(allowed) > 1 else allowed
+    for extra, policies, cpus, line in (
+            ([], {(os.SCHED_FIFO, want)}, {pinned},
+             f"SCHED_FIFO {want} (plant), {last}, transports UDPv4"),
+            (["-p", "rt_priority:=0"], {(os.SCHED_OTHER, 0)}, {allowed},
+             "normal scheduling (plant), any CPU"),
+            (["-p", "cpus:=all"], {(os.SCHED_FIFO, want)}, {allowed},
+             f"SCHED_FIFO {want} (plant), any CPU")):
         proc = processes.start("plant", [*base, *extra], tmp_path, env)
         try:
             deadline = time.monotonic() + 60.0
@@ -474,12 +491,41 @@ def test_a_plain_node_process_schedules_itself_by_role(domain_id: int, tmp_path:
                 time.sleep(0.05)
             assert line in proc.output(), proc.output()
             assert _thread_policies(proc.popen.pid) == policies
+            assert _thread_cpus(proc.popen.pid) == cpus
             # UDPv4 only, also under this suite's LOCALHOST range: no shared-memory threads
+            # (each Fast DDS thread names itself once it runs: wait for the receive threads)
             names = _thread_names(proc.popen.pid)
+            while not any(n.startswith("dds.udp") for n in names) and time.monotonic() < deadline:
+                time.sleep(0.05)
+                names = _thread_names(proc.popen.pid)
             assert any(n.startswith("dds.udp") for n in names), names
             assert not any(n.startswith("dds.shm") for n in names), names
         finally:
             assert proc.stop() == 0, proc.output()
+
+
+def test_the_cpus_of_each_role() -> None:
+    """``cpus: auto``: the plant alone on the last CPU, the controller and the ground emulator
+    on the others, at SCHED_FIFO on 2 or more CPUs only; explicit lists are checked against
+    what the process may use."""
+    from hydro_iso.core.params import ParameterError, ProcessParams
+    from hydro_iso.nodes.spin import resolve_cpus
+
+    two, four = frozenset({0, 1}), frozenset({2, 3, 5, 7})
+    assert resolve_cpus("auto", "plant", two, True) == {1}
+    assert resolve_cpus("auto", "controller", two, True) == {0}
+    assert resolve_cpus("auto", "ground_emulator", four, True) == {2, 3, 5}
+    assert resolve_cpus("auto", "plant", four, True) == {7}
+    assert resolve_cpus("auto", "recorder", two, True) is None
+    assert resolve_cpus("auto", "plant", two, False) is None  # normal scheduling: no pinning
+    assert resolve_cpus("auto", "plant", frozenset({0}), True) is None
+    assert resolve_cpus("all", "plant", two, True) is None
+    assert resolve_cpus(" 2-3,7", "plant", four, False) == {2, 3, 7}
+    with pytest.raises(ParameterError, match="may run on CPUs 0,1 only"):
+        resolve_cpus("0-2", "plant", two, True)
+    for bad in ("", "x", "1-0", "-1", "0,,1", "auto,1"):
+        with pytest.raises(ParameterError, match="expected 'auto', 'all' or a list"):
+            ProcessParams(cpus=bad)
 
 
 def test_the_recorder_gets_a_deep_udp_receive_buffer_under_localhost(tmp_path: Path) -> None:
