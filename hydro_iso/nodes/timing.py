@@ -24,6 +24,7 @@ import ctypes
 import ctypes.util
 import gc
 import math
+import os
 import resource
 import sys
 import threading
@@ -256,6 +257,22 @@ class PeriodStats:
             loop_minor_faults=loop_faults[0], loop_major_faults=loop_faults[1])
 
 
+def raise_own_priority(step: int = 1) -> int:
+    """Under SCHED_FIFO, put the calling thread ``step`` above the rest of its process (so the
+    deadline thread preempts its own executor and middleware threads, which it cannot at the
+    same priority: a FIFO thread runs until it blocks).  Returns the new priority (0: not
+    FIFO, unchanged)."""
+    try:
+        if os.sched_getscheduler(0) != os.SCHED_FIFO:
+            return 0
+        prio = min(os.sched_getparam(0).sched_priority + step, os.sched_get_priority_max(
+            os.SCHED_FIFO))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    except OSError:
+        return 0
+    return prio
+
+
 class DeadlineLoop:
     """Call ``tick(k, deadline_ns)`` at ``t0 + k * period_ns`` in a dedicated thread.
 
@@ -313,6 +330,7 @@ class DeadlineLoop:
 
     def _run(self) -> None:
         set_timer_slack_ns(1)
+        raise_own_priority()
         period, spin = self.period_ns, self.spin_ns
         clock, sleep = time.perf_counter_ns, time.sleep
         stats, tick = self.stats, self.tick

@@ -62,6 +62,40 @@ def test_deadline_loop_keeps_absolute_deadlines() -> None:
     assert abs(loop.stats.snapshot().rate_hz - 1000.0) < 50.0
 
 
+def test_the_deadline_thread_runs_above_the_rest_of_its_process() -> None:
+    """Under SCHED_FIFO the loop's thread takes its process's priority + 1 (it must preempt
+    its own executor and middleware threads on a shared CPU); at normal scheduling nothing
+    changes."""
+    import os
+    import threading
+
+    seen: list[tuple[int, int]] = []
+
+    def tick(k: int, deadline_ns: int) -> bool:
+        seen.append((os.sched_getscheduler(0), os.sched_getparam(0).sched_priority))
+        return False
+
+    def run_loop(priority: int) -> None:
+        if priority:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        loop = DeadlineLoop(MS, tick, spin_ns=0, freeze_gc=False)
+        loop.start()
+        loop._thread.join(5.0)
+
+    run_loop(0)
+    assert seen == [(os.SCHED_OTHER, 0)]
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pytest.skip("SCHED_FIFO not permitted here")
+    seen.clear()
+    owner = threading.Thread(target=run_loop, args=(12,))  # FIFO only in that thread
+    owner.start()
+    owner.join(5.0)
+    assert seen == [(os.SCHED_FIFO, 13)]
+
+
 def test_feedback_supervisor_and_fade() -> None:
     from hydro_iso.core.command import Fade, FeedbackSupervisor
 
