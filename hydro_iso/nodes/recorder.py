@@ -401,10 +401,13 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
 
     The calling thread (and so the middleware's threads created after it) runs SCHED_FIFO at
     the recorder's role priority, below the loop nodes (:data:`~hydro_iso.nodes.spin.
-    ROLE_RT_PRIORITY`), where permitted."""
+    ROLE_RT_PRIORITY`), where permitted, and then on the plant's CPU (:func:`~hydro_iso.nodes.
+    spin.role_cpus`)."""
     from hydro_iso.nodes.spin import (
         choose_recorder_transports,
         default_rt_priority,
+        role_cpus,
+        set_process_cpus,
         set_realtime_priority,
     )
 
@@ -415,6 +418,11 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
     problem = set_realtime_priority(priority) if priority > 0 else None
     if problem is not None:
         print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
+    # beside the plant, below it (spin.ROLE_CPUS_NOTE); a narrower affinity (taskset) is kept
+    cpus = role_cpus("recorder", frozenset(os.sched_getaffinity(0)),
+                     priority > 0 and problem is None)
+    if cpus is not None:
+        set_process_cpus(cpus)
     context = Context()
     rclpy.init(args=list(ros_args) if ros_args else None, context=context)
     try:

@@ -13,9 +13,8 @@ loop as ``hydro-iso run`` (which sets none of it):
   the environment sets the default of every node at once.  Without the permission (no root,
   no ``CAP_SYS_NICE``, ``ulimit -r`` 0) the node logs one warning and runs normally.
 * **CPUs** by role (:func:`role_cpus`, the ``cpus`` parameter, read-only): at SCHED_FIFO on 2
-  or more CPUs the plant runs alone on the last CPU, the controller and the ground emulator on
-  the others; the recorder may use any.  On this 2-core machine that cut the loop's CPU from
-  ~175 % to ~135 % of a core and held isolation under load (see :data:`ROLE_CPUS_NOTE`).
+  or more CPUs the plant and the recorder (below it) run on the last CPU; the controller and
+  the ground emulator may use any (see :data:`ROLE_CPUS_NOTE` for what that changed).
 * **Transport**: a realtime node uses Fast DDS's UDPv4 transport only, never shared memory
   (see :data:`REALTIME_TRANSPORTS`): unless ``FASTDDS_BUILTIN_TRANSPORTS`` or
   ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, it sets ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, and
@@ -104,14 +103,21 @@ ROLE_RT_PRIORITY: Mapping[str, int] = {"plant": 30, "controller": 28, "ground_em
                                        "recorder": 20}
 RT_PRIORITY_PARAM = "rt_priority"
 CPUS_PARAM = "cpus"
-#: Why the plant has a CPU to itself (``hydro-iso bench --only realtime_1khz --seconds 10``,
-#: 2 cores, a nice 19 optimiser beside it, load 5-6, alternating runs): unpinned, isolation
-#: 42.6/31.5/34.2/55.7 % (offline 63.1), recorder drops in 3 of 4, plant wake-up p99
-#: 375-4576 us, CPU 172-178 %; plant on CPU 1 with the others on CPU 0 (recorder free):
-#: 60.6/59.9 %, 0 drops, p99 111-199 us, CPU 135-138 % (the plant's own threads stop migrating
-#: between the cores: its CPU fell from ~80 to ~45 %).  The plant and the controller on one CPU
-#: was worse than unpinned (e2e p99 15 ms): the controller answers while the plant publishes.
-ROLE_CPUS_NOTE = "plant alone on the last CPU; controller and ground emulator on the others"
+#: Why (``hydro-iso bench --only realtime_1khz --seconds 10``, 2 cores, a nice 19 optimiser
+#: and tests beside it, load 2-7, alternating runs; offline isolation 63.1 %):
+#:
+#: * unpinned: isolation 43.2/53.9/34.1 %, recorder drops 744/2786/4263, e2e p99 6.3-8.4 ms,
+#:   CPU 168-176 % (the plant alone: 76-83 %, its threads migrating between the cores);
+#: * plant on CPU 1, controller and ground emulator on CPU 0: 0 drops in 9 runs, CPU 143-162 %,
+#:   but isolation 38-58 %: the ground emulator, lowest on CPU 0, fell behind by 20+ samples
+#:   (command generator restarts) and with a driver in the plant's place it starved (the
+#:   controller reported it silent);
+#: * plant and recorder on CPU 1, controller and ground emulator free (this): 59.0/61.0/59.3 %,
+#:   0 drops, e2e p99 1.4-1.8 ms, CPU 149-152 % (recorder 13-18 % instead of 27 %).
+#:
+#: The plant and the controller on one CPU was worse than unpinned (e2e p99 15 ms): the
+#: controller answers while the plant publishes.
+ROLE_CPUS_NOTE = "plant and recorder on the last CPU; controller and ground emulator on any"
 EXECUTOR_ENV = "HYDRO_ISO_EXECUTOR"  # events (default) | single, for comparisons
 GC_ENV = "HYDRO_ISO_GC"  # freeze (default) | manual | default
 GC_PERIOD_S = 0.1
@@ -280,14 +286,9 @@ class ProcessSetup:
 def role_cpus(role: str, allowed: frozenset[int], fifo: bool) -> frozenset[int] | None:
     """The CPUs of ``cpus: auto`` (see :data:`ROLE_CPUS_NOTE`); None: no pinning (fewer than
     2 CPUs, normal scheduling, or a role that may run anywhere)."""
-    if not fifo or len(allowed) < 2:
+    if not fifo or len(allowed) < 2 or role not in ("plant", "recorder"):
         return None
-    last = max(allowed)
-    if role == "plant":
-        return frozenset({last})
-    if role in ("controller", "ground_emulator"):
-        return allowed - {last}
-    return None
+    return frozenset({max(allowed)})
 
 
 def resolve_cpus(text: str, role: str, allowed: frozenset[int], fifo: bool

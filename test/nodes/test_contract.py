@@ -44,16 +44,25 @@ class StandInDriver(Node):
         self.hold = CommandHold(period, timeout_periods=0.1 * rate_hz if safe_stop else 1e12)
         self.x = 0.0
         self.commands = 0
+        self.published: list[tuple[float, float]] = []  # (stamp [s], stroke [m]) sent
+        self.first_command_sample = 0  # samples published before the first command came
         self._offset = wall_offset_ns()
         self._pub = self.create_publisher(JointState, contract.JOINT_STATES.name,
                                           qos.sample_qos())
+        # the contract's QoS with a deeper reader queue (history depth is each side's own):
+        # this driver's executor is shared with the test's probe, and every command counts
+        # (each one is applied in order, so the newest still wins)
+        commands = qos.command_qos()
+        commands.depth = 10
         self.create_subscription(Float64MultiArray, contract.VALVE_COMMANDS.name,
-                                 self._on_command, qos.command_qos(), raw=True)
+                                 self._on_command, commands, raw=True)
         self.loop = DeadlineLoop(period, self._tick, name="driver")
         self.loop.start()
 
     def _on_command(self, msg: bytes) -> None:
         self.hold.command(wire.command_value(msg).current_a, time.perf_counter_ns())
+        if not self.commands:
+            self.first_command_sample = len(self.published)
         self.commands += 1
 
     def _tick(self, k: int, deadline_ns: int) -> bool:
@@ -62,8 +71,9 @@ class StandInDriver(Node):
         x_new = target + (self.x - target) * math.exp(-self.dt_s / self.tau_s)
         v = (x_new - self.x) / self.dt_s
         self.x = x_new
-        self._pub.publish(convert.joint_msg(deadline_ns + self._offset, contract.ACTUATOR_JOINT,
-                                            x_new, v, 0.0))
+        stamp_ns = deadline_ns + self._offset
+        self._pub.publish(convert.joint_msg(stamp_ns, contract.ACTUATOR_JOINT, x_new, v, 0.0))
+        self.published.append((stamp_ns * 1e-9, x_new))
         return True
 
     def close(self) -> None:
@@ -121,21 +131,18 @@ def test_controller_runs_unchanged_against_the_driver(ros_context: Any, executor
                                                       domain_id: int, tmp_path: Any) -> None:
     """Hardware swap: ground emulator and controller executables (separate processes) with
     the stand-in driver in place of the plant; the stroke compensates the ground motion."""
+    # the ground truth from /sim/ground; the stroke from what the driver published (a probe
+    # subscription to /joint_states too cost the driver's executor, shared with the probe, 10-30 %
+    # of the commands under load)
     probe = Node("probe", context=ros_context)
     ground: list[tuple[float, float]] = []
-    stroke: list[tuple[float, float]] = []
+
     def on_ground(msg: bytes) -> None:
         stamp_ns, g = wire.ground_sample(msg)
         ground.append((stamp_ns * 1e-9, g.x_m))
 
-    def on_stroke(msg: bytes) -> None:
-        j = wire.joint_values(msg, contract.ACTUATOR_JOINT)
-        stroke.append((j.stamp_ns * 1e-9, j.position))
-
     probe.create_subscription(JointState, contract.SIM_GROUND.name, on_ground, qos.sample_qos(),
                               raw=True)
-    probe.create_subscription(JointState, contract.JOINT_STATES.name, on_stroke,
-                              qos.sample_qos(), raw=True)
     executor.add_node(probe)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
     args = ["--ros-args", "-p", "case:=case1"]
@@ -165,10 +172,12 @@ def test_controller_runs_unchanged_against_the_driver(ros_context: Any, executor
             executor.spin_once(timeout_sec=0.05)
             assert all(p.running() for p in procs), [p.output() for p in procs]
         names = {n for n, _ in probe.get_topic_names_and_types()}
+        driver.loop.stop()  # the samples the controller could answer, not those after its stop
     finally:
         if rt is None:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         codes = processes.stop_all(procs)
+    stroke = driver.published
     assert len(stroke) >= 2000, [p.output() for p in procs]
     assert codes == {"ground_emulator": 0, "controller": 0}, [p.output() for p in procs]
     assert contract.SIM_MACHINE.name not in names  # nothing but the hardware topics
@@ -181,6 +190,10 @@ def test_controller_runs_unchanged_against_the_driver(ros_context: Any, executor
     ratio = float(np.std(sw) / np.std(gw[:, 1]))
     # a foreign plant (the controller is tuned for the real one): compensation in anti-phase
     # of about the right size, not the tuned isolation
-    assert corr < -0.9, f"stroke does not oppose the ground motion (corr {corr:.3f})"
+    warnings = [line for p in procs for line in p.output().splitlines()
+                if "[WARN]" in line or "phase-locked" in line]
+    assert corr < -0.9, f"stroke does not oppose the ground motion (corr {corr:.3f}): {warnings}"
     assert 0.5 < ratio < 1.5, f"stroke / ground amplitude {ratio:.2f}, expected ~1"
-    assert driver.commands > 0.9 * len(stroke)
+    # every sample after the first command is answered (the reader queue keeps each one)
+    answerable = len(stroke) - driver.first_command_sample
+    assert driver.commands > 0.95 * answerable, (driver.commands, answerable, warnings)
