@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
 from hydro_iso import contract
@@ -197,3 +197,47 @@ def test_controller_runs_unchanged_against_the_driver(ros_context: Any, executor
     # every sample after the first command is answered (the reader queue keeps each one)
     answerable = len(stroke) - driver.first_command_sample
     assert driver.commands > 0.95 * answerable, (driver.commands, answerable, warnings)
+
+
+def test_the_ground_emulator_publishes_the_samples_a_stall_delayed(
+        ros_context: Any, executor: Any) -> None:
+    """A 30 ms stall of the emulator's sampling thread (as a busy machine gives it) delays
+    samples but loses none: they follow late and in order, so the controller's command
+    generator is not restarted; only a stall beyond CATCH_UP_PERIODS skips samples."""
+    from rclpy.parameter import Parameter
+
+    from hydro_iso.core.command import GROUND_QUEUE_DEPTH
+    from hydro_iso.nodes.ground_emulator import CATCH_UP_PERIODS, GroundEmulator
+
+    stall_s = 0.030
+    assert stall_s * 1000.0 < CATCH_UP_PERIODS
+    ground = GroundEmulator(context=ros_context, parameter_overrides=[
+        Parameter("case", value="case2"), Parameter("motion_start", value="immediate")])
+    publish = ground._publish
+    calls = [0]
+
+    def stalling_publish(*args: Any) -> None:
+        calls[0] += 1
+        if calls[0] == 300:
+            time.sleep(stall_s)
+        publish(*args)
+
+    ground._publish = stalling_publish  # type: ignore[method-assign]
+    stamps: list[int] = []
+    probe = Node("probe", context=ros_context)
+    reader = qos.sample_qos()
+    reader.depth = GROUND_QUEUE_DEPTH  # the controller's ground reader keeps this many
+    probe.create_subscription(Imu, contract.GROUND_IMU.name,
+                              lambda m: stamps.append(wire.imu_accel(m)[0]), reader, raw=True)
+    for node in (ground, probe):
+        executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 20.0
+        while (calls[0] < 600 or len(stamps) < 500) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        ground.close()
+    assert calls[0] >= 600 and ground.stats.skipped == 0, (calls[0], ground.stats.skipped)
+    assert ground.stats.overruns > 0  # the stall happened and was caught up
+    s = np.array(sorted(set(stamps)))
+    np.testing.assert_array_equal(np.diff(s), ground.stats.period_ns)  # none lost
