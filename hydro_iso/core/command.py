@@ -62,10 +62,13 @@ QUEUE_DEPTH = 10
 #: of the controller the ground samples are all there and nothing needs a restart
 GROUND_QUEUE_DEPTH = 250
 #: after a stall the ground emulator publishes a backlog of up to this many samples at once,
-#: beyond it skips ahead (its deadline loop's ``max_behind``, = hydro_iso.nodes.timing
-#: DeadlineLoop's default; a test keeps them equal).  Catching up further was tried: on a
-#: loaded machine the emulator then stayed ~100 ms behind for good (stale samples, isolation 2 %)
-GROUND_CATCH_UP_PERIODS = 20
+#: beyond it skips ahead (its deadline loop's ``max_behind``).  It was 20 (the loop's default):
+#: on a busy machine 21-58 ms stalls then skipped samples in 3 of 10 runs, and each skip
+#: restarted the command generator (4 s to relax).  50 = the controller's default
+#: ``ground_timeout_periods``: a backlog the controller would not call silent anyway.  Catching
+#: up further was tried: on a loaded machine the emulator then stayed 100-250 ms behind for
+#: good (stale samples, isolation 2-7 %).
+GROUND_CATCH_UP_PERIODS = 50
 
 
 def sample_stamp_ns(k: int, rate_hz: float) -> int:

@@ -39,6 +39,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from hydro_iso import contract
 from hydro_iso.config import load_case
+from hydro_iso.core.command import GROUND_CATCH_UP_PERIODS
 from hydro_iso.core.control import Accelerometer
 from hydro_iso.core.ground import GroundMotion
 from hydro_iso.core.params import GroundNodeParams, SensorParams
@@ -58,13 +59,6 @@ from hydro_iso.nodes.timing import (
 
 _BLOCK = 1000  # lockstep: samples of the motion evaluated at once
 _RT_BLOCK = 50  # realtime: ~0.12 ms per block for case 2 (1.2 ms per 1000)
-#: Realtime: after a stall of the emulator the samples it owes are published late, in order,
-#: up to this many periods behind (the controller's ground_timeout_periods default, beyond
-#: which it reports the sensor silent anyway); only a longer stall skips samples.  With the
-#: loop's default of 20 a 21-58 ms stall on a busy machine skipped them, and each skip
-#: restarted the controller's command generator (4 s to relax back to 0.1 Hz).  An
-#: accelerometer behind a DAQ buffer delivers late samples too, it does not drop them.
-CATCH_UP_PERIODS = 50
 
 
 class GroundEmulator(SchemaNode):
@@ -123,7 +117,7 @@ class GroundEmulator(SchemaNode):
                 self._origin_ns = time.time_ns()
             self._loop = DeadlineLoop(self.stats.period_ns, self._tick, stats=self.stats,
                                       spin_ns=round(spin_us * 1e3), name="ground-emulator",
-                                      max_behind=CATCH_UP_PERIODS)
+                                      max_behind=GROUND_CATCH_UP_PERIODS)
             self._loop.start()
         self.create_timer(1.0, self._publish_diagnostics, clock=steady_clock())
         self.get_logger().info(

@@ -284,11 +284,9 @@ def test_queue_constants_match_the_nodes() -> None:
 
     assert QUEUE_DEPTH == qos.SAMPLE_DEPTH
     assert GROUND_QUEUE_DEPTH > 200
-    import inspect
-
-    from hydro_iso.nodes.timing import DeadlineLoop
-    behind = inspect.signature(DeadlineLoop.__init__).parameters["max_behind"].default
-    assert behind == GROUND_CATCH_UP_PERIODS
+    # a caught-up backlog is neither lost in the controller's queue nor called silent
+    assert GROUND_CATCH_UP_PERIODS < GROUND_QUEUE_DEPTH
+    assert Supervision().ground_timeout_periods >= GROUND_CATCH_UP_PERIODS
 
 
 def test_restart_ramps_the_new_command_in() -> None:

@@ -206,11 +206,11 @@ def test_the_ground_emulator_publishes_the_samples_a_stall_delayed(
     generator is not restarted; only a stall beyond CATCH_UP_PERIODS skips samples."""
     from rclpy.parameter import Parameter
 
-    from hydro_iso.core.command import GROUND_QUEUE_DEPTH
-    from hydro_iso.nodes.ground_emulator import CATCH_UP_PERIODS, GroundEmulator
+    from hydro_iso.core.command import GROUND_CATCH_UP_PERIODS, GROUND_QUEUE_DEPTH
+    from hydro_iso.nodes.ground_emulator import GroundEmulator
 
     stall_s = 0.030
-    assert stall_s * 1000.0 < CATCH_UP_PERIODS
+    assert stall_s * 1000.0 < GROUND_CATCH_UP_PERIODS
     ground = GroundEmulator(context=ros_context, parameter_overrides=[
         Parameter("case", value="case2"), Parameter("motion_start", value="immediate")])
     publish = ground._publish
