@@ -303,7 +303,13 @@ def ground_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
         t_cont = time.monotonic_ns()
         emu.popen.send_signal(signal.SIGCONT)
         time.sleep(1.0)
+        # the report of the recovery (diagnostics at most 2 Hz) may still be on its way
+        deadline = time.monotonic_ns() + 2_000_000_000
         rows = _controller_rows(loop, t_stop)
+        while time.monotonic_ns() < deadline and not any(
+                t > t_cont and v.get("ground_fault") == "none" for t, _, v in rows):
+            time.sleep(0.05)
+            rows = _controller_rows(loop, t_stop)
         wall_stop = time.time_ns() - (time.monotonic_ns() - t_stop)  # stamps are wall time
         wall_cont = wall_stop + (t_cont - t_stop)
         codes = loop.close()

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from hydro_iso import contract
+from hydro_iso.bag import cdr
 from hydro_iso.config import config_dir
 from hydro_iso.runner import processes
 from hydro_iso.testing.evidence import LOOP_TOPICS, Observation
@@ -43,12 +44,22 @@ class Loop:
         self.env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id),
                     "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
         self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.obs = Observation()
-        self.node = Node("fault_probe", context=self.ctx)
-        self._make_probe()
-        self.executor = EventsExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
+        # the probe's middleware threads (created with its node, inheriting the creating
+        # thread's policy) run SCHED_FIFO below the nodes too: at normal scheduling, behind the
+        # loop's threads, they delivered the controller's /diagnostics up to seconds late
+        policy = os.sched_getscheduler(0), os.sched_getparam(0)
+        with suppress(OSError, AttributeError):
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PROBE_RT_PRIORITY))
+        try:
+            rclpy.init(context=self.ctx, domain_id=domain_id)
+            self.obs = Observation()
+            self.node = Node("fault_probe", context=self.ctx)
+            self._make_probe()
+            self.executor = EventsExecutor(context=self.ctx)
+            self.executor.add_node(self.node)
+        finally:
+            with suppress(OSError, AttributeError):
+                os.sched_setscheduler(0, *policy)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="probe", daemon=True)
         self._thread.start()
@@ -87,14 +98,17 @@ class Loop:
 
         obs = self.obs
 
-        def on_cmd(msg: Float64MultiArray) -> None:
-            if not (msg.layout.dim and "@" in msg.layout.dim[0].label):
+        # raw (serialized) messages at 1 kHz: rclpy's message conversion of both streams took
+        # this probe's executor so long on a loaded machine that /diagnostics came seconds late
+        def on_cmd(data: bytes) -> None:
+            now = time.monotonic_ns()
+            f = cdr.decode_float64_multi_array(data)
+            if not (f.dim and "@" in f.dim[0][0]):
                 return  # not the controller's (e.g. this probe's injected ones)
             with obs.lock:
-                obs.commands.append((time.monotonic_ns(), float(msg.data[0]) if msg.data
-                                     else math.nan))
+                obs.commands.append((now, float(f.data[0]) if len(f.data) else math.nan))
 
-        def on_js(msg: JointState) -> None:
+        def on_js(data: bytes) -> None:
             with obs.lock:
                 obs.feedback.append(time.monotonic_ns())
 
@@ -107,8 +121,9 @@ class Loop:
 
         n = self.node
         n.create_subscription(Float64MultiArray, contract.VALVE_COMMANDS.name, on_cmd,
-                              qos.command_qos())
-        n.create_subscription(JointState, contract.JOINT_STATES.name, on_js, qos.sample_qos())
+                              qos.command_qos(), raw=True)
+        n.create_subscription(JointState, contract.JOINT_STATES.name, on_js, qos.sample_qos(),
+                              raw=True)
         n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, on_diag,
                               qos.diagnostics_qos())
         self.bad_cmd = n.create_publisher(Float64MultiArray, contract.VALVE_COMMANDS.name,
