@@ -65,7 +65,10 @@ def test_loop_closes_across_two_network_namespaces(namespaces: dict[str, str],
     overlay = tmp_path / "two_hosts.yaml"
     overlay.write_text(yaml.safe_dump({
         "ground_emulator": {"ros__parameters": {"case": "case2", "duration_s": 30.0}},
-        "plant": {"ros__parameters": {"stop_at_duration": True, "duration_s": 3.0,
+        # the two "hosts" share this machine's CPUs, so the per-host placement (the plant on
+        # the last CPU) does not apply: pinned, 2 of 4 runs after the fault scenarios answered
+        # only 89 % and 6 % of the samples; unpinned, 4 of 4 held the bound
+        "plant": {"ros__parameters": {"cpus": "all", "stop_at_duration": True, "duration_s": 3.0,
                                       "min_subscribers": 2, "start_delay_s": 1.0,
                                       "start_timeout_s": 20.0,
                                       "log_file": str(tmp_path / "plant.npz")}}}))
