@@ -62,6 +62,10 @@ controller:
     damping_gain_v_per_m_s2: 0.0
     damping_hz: 150.0
     damping_ratio: 0.7
+    damping_zero_hz: 150.0
+    damping_zero_ratio: 0.7
+    damping_pole_hz: 150.0
+    damping_pole_ratio: 0.7
     accel_sensitivity: 1.0
     accel_noise_m_s2: 0.0
     accel_bandwidth_hz: 0.0

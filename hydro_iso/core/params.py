@@ -303,14 +303,26 @@ class ControllerParams(Validated):
                           "on the machine acceleration", 0.0, 1e5, lo_open=True)
     damping_ratio: float = p(0.7, "1", "active damping: damping ratio of the band-pass (its "
                              "-3 dB width is 2 x ratio x centre)", 0.01, 100.0)
+    # the shaping section behind the band-pass (identity while zero and pole are equal)
+    damping_zero_hz: float = p(150.0, "Hz", "active damping: natural frequency of the shaping "
+                               "section's zeros (the section is 1 when zeros = poles)", 0.0, 1e5,
+                               lo_open=True)
+    damping_zero_ratio: float = p(0.7, "1", "active damping: damping ratio of the shaping "
+                                  "section's zeros", 0.0, 100.0)
+    damping_pole_hz: float = p(150.0, "Hz", "active damping: natural frequency of the shaping "
+                               "section's poles (unity gain at DC)", 0.0, 1e5, lo_open=True)
+    damping_pole_ratio: float = p(0.7, "1", "active damping: damping ratio of the shaping "
+                                  "section's poles", 0.01, 100.0)
 
     def check_consistency(self) -> None:
         nyquist = 0.5 * self.control_rate_hz
-        if self.damping_gain_v_per_m_s2 != 0.0 and self.damping_hz >= nyquist:
-            raise ParameterError(
-                f"damping_hz = {self.damping_hz:g} Hz must be below the Nyquist frequency "
-                f"{nyquist:g} Hz of control_rate_hz = {self.control_rate_hz:g} Hz"
-            )
+        for name in ("damping_hz", "damping_zero_hz", "damping_pole_hz"):
+            value = getattr(self, name)
+            if self.damping_gain_v_per_m_s2 != 0.0 and value >= nyquist:
+                raise ParameterError(
+                    f"{name} = {value:g} Hz must be below the Nyquist frequency "
+                    f"{nyquist:g} Hz of control_rate_hz = {self.control_rate_hz:g} Hz"
+                )
         for name in ("derivative_filter_hz", "notch_hz"):
             value = getattr(self, name)
             if value >= nyquist:

@@ -121,7 +121,8 @@ class PlantSet:
     @staticmethod
     def build(nominal: PlantParams, sensor: SensorParams, factors: list[dict[str, float]],
               rate_hz: float, target_hz: Sequence[float], n_grid: int = 300) -> PlantSet:
-        grid = np.geomspace(0.5, 0.49 * rate_hz, n_grid)
+        # (with the amplification band's edges: the ratio to the passive mount is steepest there)
+        grid = np.union1d(np.geomspace(0.5, 0.49 * rate_hz, n_grid), AMPLIFICATION_BAND_HZ)
         tf = np.asarray(target_hz, dtype=float)
         yi, ygt, yit, phis, gs, yg, ai, ag, ait, agt, rows = ([] for _ in range(11))
         for fac in factors:
@@ -241,9 +242,13 @@ VARIABLES: tuple[tuple[str, float, float, bool], ...] = (
 Variables = tuple[tuple[str, float, float, bool], ...]
 #: the active damping's (``--active-damping``): gain [V per m/s^2], band-pass centre and width
 DAMPING_VARIABLES: Variables = (
-    ("damping_gain_v_per_m_s2", -2.0, 2.0, False),
+    ("damping_gain_v_per_m_s2", -3.0, 3.0, False),
     ("damping_hz", 20.0, 450.0, True),
-    ("damping_ratio", 0.05, 5.0, True),
+    ("damping_ratio", 0.05, 90.0, True),
+    ("damping_zero_hz", 20.0, 450.0, True),
+    ("damping_zero_ratio", 0.05, 3.0, True),
+    ("damping_pole_hz", 20.0, 1000.0, True),
+    ("damping_pole_ratio", 0.05, 3.0, True),
 )
 
 
@@ -254,6 +259,12 @@ class DampingTargets:
 
     peak: float = 6.0
     amplification: float = 1.5
+    #: the nominal plant's isolation may fall at most this far below the start controller's
+    #: (percentage points, at every target frequency): the damping must not buy its peak with
+    #: the isolation the plant is designed for
+    nominal_slack_pct: float = 3.0
+    #: filled in by :func:`tune`: the nominal isolation to keep [%] per target frequency
+    nominal_pct: tuple[float, ...] = ()
 
 
 def _variables(damp: DampingTargets | None) -> Variables:
@@ -263,8 +274,8 @@ def _variables(damp: DampingTargets | None) -> Variables:
 def _bounds(rate_hz: float, variables: Variables = VARIABLES) -> list[tuple[float, float]]:
     out = []
     for name, lo, hi, log in variables:
-        if name in ("notch_hz", "damping_hz"):
-            hi = min(hi, 0.45 * rate_hz)
+        if name in ("notch_hz", "damping_hz", "damping_zero_hz", "damping_pole_hz"):
+            hi = min(hi, (0.48 if name == "damping_pole_hz" else 0.45) * rate_hz)
         out.append((math.log(lo), math.log(hi)) if log else (lo, hi))
     return out
 
@@ -323,6 +334,9 @@ def _cost(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray, rd_min: flo
     cost = excess + 0.01 * float(np.sum(np.log(np.maximum(ratio, 1e-6))))
     if damp is not None:
         cost += (ISOLATION_WEIGHT - 1.0) * excess  # the isolation comes first
+        if damp.nominal_pct:
+            nom = figs.abs_t[0] / (1.0 - np.asarray(damp.nominal_pct) / 100.0)
+            cost += ISOLATION_WEIGHT * float(np.sum(np.log(np.maximum(nom, 1.0))))
         assert figs.peak is not None and figs.amplification is not None
         peak, amp = float(figs.peak.max()), float(figs.amplification.max())
         cost += (math.log(max(peak / damp.peak, 1.0)) + math.log(max(amp / damp.amplification,
@@ -341,17 +355,30 @@ RD_SLACK = 0.002
 
 #: differential-evolution population (the starting controller is one member)
 POPULATION = 24
+#: with damping targets: the population of the damped searches and the number of seeds the
+#: main one is run from (the best kept)
+DAMPED_POPULATION = 40
+DAMPED_RESTARTS = 1
+#: with damping targets: the margin steps below the required one the design is continued from
+CONTINUATION = (0.2, 0.1)
+#: with damping targets: the minimax (:func:`_minimax`) of the required margin's search starts
+#: from this many of the best members of the final population, as do the continuation steps
+#: below it (the larger margins of the trade-off from one)
+MINIMAX_STARTS = 3
 
 
 def _design(ps: PlantSet, base: ControllerParams, starts: list[FloatArray], allowed: FloatArray,
             rd_min: float, seed: int, maxiter: int, maxfev: int = 800,
-            damp: DampingTargets | None = None, variables: Variables | None = None) -> Design:
+            damp: DampingTargets | None = None, variables: Variables | None = None,
+            minimax_starts: int = 1) -> Design:
     variables = variables if variables is not None else _variables(damp)
     bounds = _bounds(ps.rate_hz, variables)
 
+    lo_b, hi_b = np.array(bounds).T
+
     def f(x: FloatArray) -> float:
-        try:
-            ctrl = to_params(x, base, variables)
+        try:  # (Nelder-Mead is unbounded: a point outside is the nearest one inside)
+            ctrl = to_params(np.clip(x, lo_b, hi_b), base, variables)
         except ValueError:  # a parameter outside its schema range (e.g. notch at Nyquist)
             return 1e6
         return _cost(ctrl, ps, allowed, rd_min, damp)
@@ -359,7 +386,7 @@ def _design(ps: PlantSet, base: ControllerParams, starts: list[FloatArray], allo
     pop = np.array(starts)
     if maxiter > 0:
         rng = np.random.default_rng(seed)
-        extra = POPULATION - len(starts)
+        extra = (POPULATION if damp is None else DAMPED_POPULATION) - len(starts)
         if extra > 0:
             lo, hi = np.array(bounds).T
             pop = np.vstack([pop, lo + (hi - lo) * rng.uniform(size=(extra, len(bounds)))])
@@ -367,14 +394,72 @@ def _design(ps: PlantSet, base: ControllerParams, starts: list[FloatArray], allo
             f, bounds, init=pop, maxiter=maxiter, seed=seed, polish=False, tol=1e-6,
             mutation=(0.4, 0.9), recombination=0.8)
         x0 = res.x
+        order = np.argsort(res.population_energies)
+        seeds = [res.population[i] for i in order[:minimax_starts]]
     else:
         x0 = min(starts, key=f)
-    nm = scipy.optimize.minimize(f, x0, method="Nelder-Mead",
-                                 options={"maxfev": maxfev, "xatol": 1e-5, "fatol": 1e-7})
-    x = nm.x if nm.fun <= f(x0) else x0
+        seeds = [x0]
+    if damp is None:
+        nm = scipy.optimize.minimize(f, x0, method="Nelder-Mead",
+                                     options={"maxfev": maxfev, "xatol": 1e-5, "fatol": 1e-7})
+        x = nm.x if nm.fun <= f(x0) else x0
+    else:  # the minimax (not Nelder-Mead) from the search's best members
+        x = min([x0, *(_minimax(xs, ps, base, variables, allowed, rd_min, damp)
+                       for xs in seeds)], key=f)
     x = np.clip(x, *np.array(bounds).T)
     ctrl = to_params(x, base, variables)
     return summarize_design(ctrl, ps, allowed, rd_min, damp)
+
+
+def _minimax(x0: FloatArray, ps: PlantSet, base: ControllerParams, variables: Variables,
+             allowed: FloatArray, rd_min: float, damp: DampingTargets,
+             maxiter: int = 150) -> FloatArray:
+    """The damping targets as what they are, a minimax: from ``x0``, minimise t subject to
+    log(peak_p / peak target) <= t and log(amplification_p / its target) <= t at every design
+    point p, min |1 + L| >= ``rd_min`` (+ slack) everywhere, the worst-case isolation within
+    ``allowed`` and the nominal within ``damp.nominal_pct`` (SLSQP on the epigraph, finite
+    differences; the maxima over the grid are smooth enough away from ties).  Stability is not
+    a constraint here: the caller keeps the result only if its cost (poles included) is
+    lower."""
+    bounds = _bounds(ps.rate_hz, variables)
+    lo, hi = np.array(bounds).T
+    nominal = (np.log(1.0 - np.asarray(damp.nominal_pct) / 100.0) if damp.nominal_pct
+               else np.zeros(0))
+    memo: dict[bytes, tuple[FloatArray, FloatArray]] = {}
+
+    def figures(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        key = x.tobytes()
+        if key not in memo:
+            try:
+                ctrl = to_params(np.clip(x, lo, hi), base, variables)
+            except ValueError:  # outside the schema (the bounds are inside it: rounding)
+                n_p = len(ps.factors)
+                return (np.full(2 * n_p, 1e3),
+                        np.full(n_p + len(allowed) + len(nominal), -1e3))
+            fg = evaluate(ctrl, ps, poles=False, grid_t=True)
+            assert fg.peak is not None and fg.amplification is not None
+            goals = np.concatenate([np.log(fg.peak / damp.peak),
+                                    np.log(fg.amplification / damp.amplification)])
+            t = fg.abs_t
+            cons = np.concatenate([np.asarray(fg.min_return_difference) - rd_min
+                                   - 1.05 * RD_SLACK,
+                                   np.log(allowed) - np.log(t.max(axis=0)) - 1e-4,
+                                   nominal - np.log(t[0])[: len(nominal)] - 1e-4])
+            memo[key] = goals, 10.0 * cons
+        return memo[key]
+
+    n = len(x0)
+    z0 = np.append(x0, float(figures(np.asarray(x0))[0].max()))
+    grad = np.zeros(n + 1)
+    grad[-1] = 1.0
+    res = scipy.optimize.minimize(
+        lambda z: float(z[-1]), z0, jac=lambda z: grad, method="SLSQP",
+        bounds=[*bounds, (-10.0, 10.0)],
+        constraints=[{"type": "ineq", "fun": lambda z: z[-1] - figures(z[:-1])[0]},
+                     {"type": "ineq", "fun": lambda z: figures(z[:-1])[1]}],
+        options={"maxiter": maxiter, "ftol": 1e-6})
+    out: FloatArray = np.clip(res.x[:-1], lo, hi)
+    return out
 
 
 def summarize_design(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray,
@@ -385,7 +470,9 @@ def summarize_design(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray,
     worst = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.worst_abs_t, strict=True)}
     nom = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.abs_t[0], strict=True)}
     peak, amp = float(figs.peak.max()), float(figs.amplification.max())
-    met = damp is None or (peak <= damp.peak + 1e-9 and amp <= damp.amplification + 1e-9)
+    met = damp is None or (peak <= damp.peak + 1e-9 and amp <= damp.amplification + 1e-9
+                           and all(nom[k] >= p - 1e-9
+                                   for k, p in zip(keys, damp.nominal_pct, strict=False)))
     return Design(ctrl, rd_min, figs.all_stable and figs.worst_rd >= rd_min - 1e-9,
                   figs.worst_rd, worst, nom, float(np.max(figs.worst_abs_t / allowed)),
                   peak, float(figs.peak[0]), amp, met)
@@ -444,7 +531,10 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
         raise TuneError(f"damping targets: peak {damping.peak:g} must exceed 1 and the "
                         f"amplification {damping.amplification:g} must be positive")
     var = _variables(damping)
-    baseline = summarize_design(base, ps, allowed, min_return_difference, damping)
+    baseline = summarize_design(base, ps, allowed, min_return_difference)
+    if damping is not None:
+        damping = replace(damping, nominal_pct=tuple(
+            v - damping.nominal_slack_pct for v in baseline.nominal_iso_pct.values()))
     # starts: the given controller and detuned copies of it (less loop gain, more margin);
     # with damping also each of them with a moderate band-pass around the mode
     pis = [base] + [replace(base, kp=base.kp * g, ki_per_s=base.ki_per_s * g)
@@ -465,6 +555,11 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                                    damping_ratio=r)
                            for g, f, r in ((0.2, 300.0, 2.0), (0.1, 300.0, 4.0),
                                            (0.06, 220.0, 2.0), (0.03, 150.0, 1.0))]
+        # and a broad band-pass (a high-pass at a few Hz) behind a second-order lead: zeros
+        # below the mode, poles near Nyquist
+        pis.append(replace(d0.ctrl, damping_gain_v_per_m_s2=0.2, damping_hz=120.0,
+                           damping_ratio=10.0, damping_zero_hz=60.0, damping_zero_ratio=0.7,
+                           damping_pole_hz=0.45 * rate_hz, damping_pole_ratio=0.5))
         if damping_enabled(base):
             pis.append(base)
         undamped = {"worst_rd": d0.worst_rd, "worst_iso_pct": d0.worst_iso_pct,
@@ -479,11 +574,23 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
     designs: dict[float, Design] = {}
     order = sorted({*tradeoff_margins, min_return_difference},
                    key=lambda r: (r != min_return_difference, abs(r - min_return_difference)))
+    if damping is not None:
+        # a continuation in the margin: smaller margins first (their designs reach the damping
+        # targets more easily), each a start of the next, the larger ones after; the steps
+        # are in the trade-off too
+        steps = {round(min_return_difference - d, 6) for d in CONTINUATION}
+        order = sorted({*order, *(r for r in steps if r > 0.0)},
+                       key=lambda r: (r > min_return_difference, r))
     for rd in order:
         main = rd == min_return_difference
         st = starts + [from_params(d.ctrl, rate_hz, var) for d in designs.values()]
-        designs[rd] = _design(ps, base, st, allowed_d, rd, seed,
-                              maxiter if main else maxiter // 3, 800 if main else 300, damping)
+        # with damping the landscape has many local minima (the worst case over the set of a
+        # peak and a band maximum): the main search is restarted from other seeds, the best kept
+        tries = [_design(ps, base, st, allowed_d, rd, seed + k,
+                         maxiter if main else maxiter // 3, 800 if main else 300, damping,
+                         minimax_starts=MINIMAX_STARTS if rd <= min_return_difference else 1)
+                 for k in range(DAMPED_RESTARTS if main and damping is not None else 1)]
+        designs[rd] = min(tries, key=lambda d: _cost(d.ctrl, ps, allowed_d, rd, damping))
     for rd in designs:
         costs = [(_cost(d.ctrl, ps, allowed_d, rd, damping), i)
                  for i, d in enumerate(designs.values())]
@@ -524,6 +631,10 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                          f" worst amplification in {AMPLIFICATION_BAND_HZ[0]:g}-"
                          f"{AMPLIFICATION_BAND_HZ[1]:g} Hz {design.worst_amplification:.2f} "
                          f"(target <= {damping.amplification:g})")
+            short += [f"nominal {k} Hz: {design.nominal_iso_pct[k]:.1f} % < {p:.1f} % (the "
+                      f"start controller's - {damping.nominal_slack_pct:g} points)"
+                      for k, p in zip(keys, damping.nominal_pct, strict=True)
+                      if design.nominal_iso_pct[k] < p - 1e-9]
         verdict = (f"margin met, targets NOT all reachable over the set ({'; '.join(short)}); "
                    "the trade-off shows what a smaller margin would buy")
     return TuneResult(design, dict(zip(keys, map(float, target_pct), strict=True)), met,

@@ -5,20 +5,22 @@ machine acceleration against Newton on the plant, and ``tune --active-damping``.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
 import pytest
 import scipy.signal
 
+from hydro_iso.config import PACKAGE_ROOT, load_controller
 from hydro_iso.core.control import eval_poly
 from hydro_iso.core.damping import MachineAccelParams, MachineDamping, damping_tf, machine_accel
 from hydro_iso.core.ground import GroundMotion, Sines
 from hydro_iso.core.loop import simulate
-from hydro_iso.core.lti import closed_loop_poles, loop_response, report
+from hydro_iso.core.lti import closed_loop_poles, frequency_grid, loop_response, report
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
 from hydro_iso.core.plant import GroundSample, LinearPlant, NonlinearPlant
-from hydro_iso.core.tune import DEFAULT_SET, DampingTargets, tune
+from hydro_iso.core.tune import DEFAULT_SET, DampingTargets, design_points, perturbed, tune
 
 P = PlantParams()
 S = SensorParams()
@@ -43,6 +45,36 @@ def test_bandpass_closed_form_and_implementation() -> None:
     np.testing.assert_allclose([f.update(v) for v in x], scipy.signal.lfilter(b, a, x),
                                rtol=1e-10, atol=1e-14)
     assert not np.any(damping_tf(TUNED, dt)[0])  # off: D = 0
+
+
+def test_shaping_section_closed_form_and_cascade() -> None:
+    """The shaping section behind the band-pass: unity at DC, prewarped Tustin exact at its pole
+    frequency, (1 - w_p^2/w_z^2 + 2j zeta_z w_p/w_z) / (2j zeta_p) there; the identity while
+    zeros = poles; the cascade in the time step is damping_tf's D(z) H(z)."""
+    dt = 1.0 / RATE
+    shaped = replace(DAMPED, damping_zero_hz=60.0, damping_zero_ratio=0.3, damping_pole_hz=400.0,
+                     damping_pole_ratio=0.6)
+    b, a = damping_tf(shaped, dt)
+    b0, a0 = damping_tf(DAMPED, dt)
+
+    def h(zinv: complex) -> complex:
+        z = np.array([zinv])
+        return complex((eval_poly(b, z) / eval_poly(a, z) * eval_poly(a0, z)
+                        / eval_poly(b0, z))[0])
+
+    sb, sa = MachineDamping(shaped, dt).sections[1].polys()
+    assert np.sum(sb) / np.sum(sa) == pytest.approx(1.0, rel=1e-12)  # DC
+    wz, wp = 2 * math.pi * 60.0, 2 * math.pi * 400.0
+    want = (1.0 - (wp / wz) ** 2 + 2j * 0.3 * wp / wz) / (2j * 0.6)
+    assert abs(h(np.exp(-1j * wp * dt)) / want - 1.0) < 1e-9
+    x = np.random.default_rng(4).standard_normal(500)
+    f = MachineDamping(shaped, dt)
+    assert len(f.sections) == 2 and len(MachineDamping(DAMPED, dt).sections) == 1
+    np.testing.assert_allclose([f.update(v) for v in x], scipy.signal.lfilter(b, a, x),
+                               rtol=1e-9, atol=1e-12)
+    # a live change of the section restarts the filter with the new one
+    f.set_params(DAMPED)
+    assert len(f.sections) == 1 and f.sections[0].s1 == 0.0
 
 
 def test_machine_accel_is_newton_on_the_plant() -> None:
@@ -76,19 +108,24 @@ def _amplitude_ratio(run: object, f: float) -> complex:
                    / np.sum(run.ground_m[w] * ph))  # type: ignore[attr-defined]
 
 
-@pytest.mark.parametrize("freq_hz", [90.0, 142.0, 200.0])
-def test_simulated_damped_loop_equals_the_linear_model(freq_hz: float) -> None:
+@pytest.mark.parametrize(("preset", "freq_hz"), [
+    ("", 142.0), ("tuned_damped", 90.0), ("tuned_damped", 142.0), ("tuned_damped", 200.0)])
+def test_simulated_damped_loop_equals_the_linear_model(preset: str, freq_hz: float) -> None:
     """Whole periods of a sine after the transient: the core step (SupervisedController with
     the damping filter, the machine accelerometer on Newton's acceleration) gives the complex
-    transmissibility of lti.loop_response to 0.5 % and 0.5 deg."""
+    transmissibility of lti.loop_response to 0.5 % and 0.5 deg; for the band-pass alone and
+    for the preset (band-pass and shaping section)."""
+    ctrl = load_controller(preset) if preset else DAMPED
+    assert ctrl is not None
     motion = GroundMotion((Sines((1e-6,), (freq_hz,)),), ramp_s=0.05)
-    run = simulate(motion, 3.0, RATE, P, DAMPED, S, "linear")
+    run = simulate(motion, 3.0, RATE, P, ctrl, S, "linear")
     got = _amplitude_ratio(run, freq_hz)
-    want = complex(loop_response(P, DAMPED, S, RATE, np.array([freq_hz])).transmissibility[0])
+    want = complex(loop_response(P, ctrl, S, RATE, np.array([freq_hz])).transmissibility[0])
     assert abs(got) == pytest.approx(abs(want), rel=5e-3)
     assert abs(np.angle(got / want, deg=True)) < 0.5
     # and the damping really acts: without it the mode is far less damped
-    undamped = complex(loop_response(P, TUNED, S, RATE, np.array([freq_hz])).transmissibility[0])
+    undamped = complex(loop_response(P, replace(ctrl, damping_gain_v_per_m_s2=0.0), S, RATE,
+                                     np.array([freq_hz])).transmissibility[0])
     if freq_hz == 142.0:
         assert abs(undamped) > 1.5 * abs(want)
 
@@ -115,11 +152,16 @@ def test_poles_with_damping_predict_the_time_domain() -> None:
 
 
 def test_damping_off_changes_nothing() -> None:
+    """Gain 0 is today's loop bit for bit, whatever the filter's other parameters."""
     motion = GroundMotion((Sines((1e-6,), (142.0,)),), ramp_s=0.05)
+    off = replace(TUNED, damping_hz=300.0, damping_ratio=3.0, damping_zero_hz=60.0,
+                  damping_pole_hz=400.0)
     a = simulate(motion, 0.3, RATE, P, TUNED, S, "nonlinear")
-    b = simulate(motion, 0.3, RATE, P, TUNED, S, "nonlinear",
+    b = simulate(motion, 0.3, RATE, P, off, S, "nonlinear",
                  machine_sensor=MachineAccelParams(machine_accel_noise_m_s2=1.0).sensor())
     np.testing.assert_array_equal(a.current_a, b.current_a)
+    np.testing.assert_array_equal(loop_response(P, off, S, RATE, np.array([142.0])).loop_gain,
+                                  loop_response(P, TUNED, S, RATE, np.array([142.0])).loop_gain)
 
 
 def test_tune_designs_the_damping_and_reports_the_peak() -> None:
@@ -140,8 +182,15 @@ def test_tune_designs_the_damping_and_reports_the_peak() -> None:
     nominal = report(P, d.ctrl, S, RATE)
     assert nominal.stable
     assert nominal.peak == pytest.approx(d.nominal_peak, rel=0.05)  # report's finer grid
+    # the issue's damping targets: the peak met (5.6), the amplification at the edge (1.503
+    # against 1.5, the verdict says so), the nominal isolation within 3 points of the start's
+    assert d.worst_peak <= 6.0 and res.check["worst_peak"] <= 6.0
+    assert d.worst_amplification <= 1.52 and res.check["worst_amplification"] <= 1.52
+    for f in ("5", "20"):
+        assert d.nominal_iso_pct[f] >= res.baseline["nominal_iso_pct"][f] - 3.0 - 1e-3
+    assert res.targets_met == (d.worst_amplification <= 1.5)
     if not res.targets_met:
-        assert "peak" in res.verdict or "%" in res.verdict
+        assert "amplification" in res.verdict and "NOT" in res.verdict
 
 
 def test_tune_cli_damping_targets_need_the_option(capsys: pytest.CaptureFixture[str]) -> None:
@@ -152,3 +201,54 @@ def test_tune_cli_damping_targets_need_the_option(capsys: pytest.CaptureFixture[
         capsys.readouterr().err
     assert main(["tune", "--active-damping", "--peak", "0.5"]) == 2
     assert "peak 0.5 must exceed 1" in capsys.readouterr().err
+
+
+HEADER = re.compile(r"Peak \|T\|: worst ([\d.]+), nominal ([\d.]+); worst \|T\|/\|T passive\| "
+                    r"in 50-150 Hz ([\d.]+)")
+
+
+@pytest.mark.parametrize(("preset", "rate", "peak_target", "start"), [
+    ("tuned_damped", 1000.0, 6.0, "tuned"), ("tuned_damped_2khz", 2000.0, 5.0, "tuned_2khz")])
+def test_damped_presets_meet_the_targets_on_their_set(preset: str, rate: float,
+                                                      peak_target: float, start: str) -> None:
+    """The presets checked with lti's own path (loop_response on report()'s 1500-point grid,
+    closed_loop_poles), not tune's: over K_L +-20 %, M +-10 % (the 9 corners and 40 fresh
+    interior points) stable, min|1+L| >= 0.5, worst peak and amplification within the issue's
+    targets (2 % for the finer grid; where the header's verdict says the amplification is
+    missed, its figure), worst-case isolation 90 / 60 %, nominal isolation within 3 points of
+    the start preset's; and their header's figures are these."""
+    ctrl, base = load_controller(preset), load_controller(start)
+    assert ctrl is not None and base is not None and ctrl.control_rate_hz == rate
+    text = (PACKAGE_ROOT / "config" / "controllers" / f"{preset}.yaml").read_text()
+    m = HEADER.search(text)
+    assert m is not None
+    head_worst, head_nominal, head_amp = map(float, m.groups())
+    unc = dict(DEFAULT_SET, K_ce=(1.0, 1.0), K_Q=(1.0, 1.0))
+    pts = design_points(P, unc, 40, 7)
+    f = frequency_grid(rate)
+    band = (f >= 50.0) & (f <= 150.0)
+    peaks, amps, rds, iso = [], [], [], []
+    for fac in pts:
+        prm = perturbed(P, fac)
+        assert np.max(np.abs(closed_loop_poles(prm, ctrl, rate))) < 1.0, fac
+        r = loop_response(prm, ctrl, S, rate, f)
+        mag = np.abs(r.transmissibility)
+        peaks.append(mag.max())
+        amps.append(np.max(mag[band] / np.abs(r.passive[band])))
+        rds.append(np.min(np.abs(1.0 + r.loop_gain)))
+        at = loop_response(prm, ctrl, S, rate, np.array([5.0, 20.0])).transmissibility
+        iso.append(100.0 * (1.0 - np.abs(at)))
+    assert min(rds) >= 0.5
+    assert max(peaks) <= 1.02 * peak_target
+    if head_amp > 1.5:  # missed (1 kHz: by a hair): the verdict must say so
+        verdict = text.split("# Verdict:")[1].splitlines()[0]
+        assert "NOT" in verdict and "amplification" in verdict
+    assert max(amps) <= 1.02 * max(head_amp, 1.5)
+    assert np.min(iso, axis=0)[0] >= 90.0 and np.min(iso, axis=0)[1] >= 60.0
+    nominal, default = report(P, ctrl, S, rate), report(P, base, S, rate)
+    for k in ("5", "20"):
+        assert nominal.iso_pct_at[k] >= default.iso_pct_at[k] - 3.0 - 0.01
+    # the header (tune's 300-point grid over its 29 design points) says the same
+    assert peaks[0] == pytest.approx(head_nominal, rel=0.02)
+    assert max(peaks) == pytest.approx(head_worst, rel=0.03)
+    assert max(amps) == pytest.approx(head_amp, rel=0.03)

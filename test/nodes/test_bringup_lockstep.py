@@ -8,7 +8,7 @@ default controller."""
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +26,10 @@ from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams, w
 
 pytestmark = pytest.mark.ros
 
-DAMPED = replace(ControllerParams(), damping_gain_v_per_m_s2=0.2, damping_hz=300.0,
-                 damping_ratio=2.0)
+#: the damped preset: band-pass and shaping section (core.damping)
+_preset = load_controller("tuned_damped")
+assert _preset is not None
+DAMPED: ControllerParams = _preset
 P = PlantParams()
 TRUE = with_changes(
     P, flow_pressure_coeff_m3_per_s_per_pa=0.6 * P.flow_pressure_coeff_m3_per_s_per_pa,
