@@ -40,6 +40,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-amplification", type=float, default=None, metavar="X",
                         help="with --active-damping: worst-case |T| / |T passive| target over "
                              "50-150 Hz (default 1.5)")
+    parser.add_argument("--max-current", type=float, default=None, metavar="MA_PER_UM",
+                        help="with --active-damping: bound on the valve current a ground "
+                             "motion needs at any frequency [mA per um] (default: what the PI "
+                             "designed without damping needs)")
     parser.add_argument("--seed", type=int, default=1, help="sampling and search seed")
     parser.add_argument("--out", type=Path, default=None, metavar="YAML",
                         help="write the controller file (ros__parameters layout)")
@@ -68,11 +72,14 @@ def run(args: argparse.Namespace) -> int:
             [90.0, 60.0][: len(args.freqs)] + [0.0] * max(0, len(args.freqs) - 2))
         if args.interior < 0:
             raise TuneError("--interior must be >= 0")
-        if not args.active_damping and (args.peak, args.max_amplification) != (None, None):
-            raise TuneError("--peak and --max-amplification are targets of --active-damping")
+        if not args.active_damping and (args.peak, args.max_amplification,
+                                        args.max_current) != (None, None, None):
+            raise TuneError("--peak, --max-amplification and --max-current are targets of "
+                            "--active-damping")
         damping = DampingTargets(6.0 if args.peak is None else args.peak,
                                  1.5 if args.max_amplification is None
-                                 else args.max_amplification)
+                                 else args.max_amplification,
+                                 0.0 if args.max_current is None else 1e3 * args.max_current)
         res = tune(s.plant, s.sensor, start, rate_hz=rate, target_hz=args.freqs,
                    target_pct=targets, uncertainty=parse_uncertainty(args.uncertainty),
                    min_return_difference=args.min_return_difference,
@@ -93,7 +100,8 @@ def run(args: argparse.Namespace) -> int:
             + "; nominal " + ", ".join(f"{k} Hz {v:.1f} %" for k, v in d.nominal_iso_pct.items())
             + ".",
             f"Peak |T|: worst {d.worst_peak:.2f}, nominal {d.nominal_peak:.2f}; worst "
-            f"|T|/|T passive| in 50-150 Hz {d.worst_amplification:.2f}"
+            f"|T|/|T passive| in 50-150 Hz {d.worst_amplification:.2f}; worst valve current "
+            f"per ground motion {1e-3 * d.worst_current_a_per_m:.2f} mA/um"
             + ("; active damping needs /machine/imu." if d.ctrl.damping_gain_v_per_m_s2 else "."),
             f"Verdict: {res.verdict}.",
         ]
@@ -113,30 +121,35 @@ def run(args: argparse.Namespace) -> int:
           f"{res.check['worst_rd']:.3f}; {res.seconds:.1f} s, CPU {res.cpu_seconds:.1f} s)\n")
     peak_t = f"<= {damping.peak:g}" if args.active_damping else ""
     amp_t = f"<= {damping.amplification:g}" if args.active_damping else ""
+    cur_t = (f"<= {1e-3 * res.max_current_a_per_m:.3g}" if args.active_damping else "")
     rows: list[tuple[object, ...]] = [
-        ("target", *[f"{res.targets_pct[k]:g} %" for k in keys], "", "", peak_t, amp_t)]
+        ("target", *[f"{res.targets_pct[k]:g} %" for k in keys], "", "", peak_t, amp_t, cur_t)]
     rows.append(("start controller (worst)", *[res.baseline["worst_iso_pct"][k] for k in keys],
                  res.baseline["worst_rd"], res.baseline["stable_everywhere"],
-                 res.baseline["worst_peak"], res.baseline["worst_amplification"]))
+                 res.baseline["worst_peak"], res.baseline["worst_amplification"],
+                 1e-3 * res.baseline["worst_current_a_per_m"]))
     rows.append(("start controller (nominal)",
-                 *[res.baseline["nominal_iso_pct"][k] for k in keys], "", "", "", ""))
+                 *[res.baseline["nominal_iso_pct"][k] for k in keys], "", "", "", "", ""))
     if res.undamped:
         u = res.undamped
         rows.append(("PI without damping (worst)", *[u["worst_iso_pct"][k] for k in keys],
-                     u["worst_rd"], "", u["worst_peak"], u["worst_amplification"]))
+                     u["worst_rd"], "", u["worst_peak"], u["worst_amplification"],
+                     1e-3 * u["worst_current_a_per_m"]))
     rows.append(("design (worst)", *[d.worst_iso_pct[k] for k in keys], d.worst_rd,
-                 d.feasible, d.worst_peak, d.worst_amplification))
+                 d.feasible, d.worst_peak, d.worst_amplification,
+                 1e-3 * d.worst_current_a_per_m))
     rows.append(("design (nominal)", *[d.nominal_iso_pct[k] for k in keys], "", "",
-                 d.nominal_peak, ""))
+                 d.nominal_peak, "", ""))
     print(table(rows, ("isolation %", *[f"{k} Hz" for k in keys], "min|1+L|", "stable+margin",
-                       "peak |T|", "ampl. 50-150 Hz")))
+                       "peak |T|", "ampl. 50-150 Hz", "mA per um")))
     print("\ntrade-off (worst-case isolation against the required margin):")
     print(table([(t["min_return_difference"], t["feasible"], t["worst_rd"],
                   *[t["worst_iso_pct"][k] for k in keys], *[t["nominal_iso_pct"][k] for k in keys],
-                  t["worst_peak"], t["worst_amplification"])
+                  t["worst_peak"], t["worst_amplification"], 1e-3 * t["worst_current_a_per_m"])
                  for t in res.tradeoff],
                 ("min|1+L| >=", "met", "got", *[f"worst {k} Hz" for k in keys],
-                 *[f"nominal {k} Hz" for k in keys], "worst peak", "worst ampl.")))
+                 *[f"nominal {k} Hz" for k in keys], "worst peak", "worst ampl.",
+                 "mA per um")))
     print("\ncontroller:")
     print(table([(k, v) for k, v in asdict(d.ctrl).items()], ("parameter", "value")))
     if args.out is not None:

@@ -158,6 +158,7 @@ class SetFigures:
     abs_t: FloatArray  # (P, K) |T| at the target frequencies
     peak: FloatArray | None = None  # (P,) max |T| over the grid
     amplification: FloatArray | None = None  # (P,) max |T| / |T passive| over the band
+    effort: FloatArray | None = None  # (P,) max |valve current / ground motion| [A/m], grid
 
     @property
     def all_stable(self) -> bool:
@@ -198,16 +199,17 @@ def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True,
 
     def transmissibility(yg: ComplexArray, yi: ComplexArray, ag: ComplexArray,
                          ai: ComplexArray, uc: ComplexArray, f: FloatArray
-                         ) -> tuple[ComplexArray, ComplexArray]:
+                         ) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
         dce, dff, ddm = (x[None, :] for x in parts(f))
         loop = dce * ktp * yi + ddm * ai
         current = ((dce + dff) * uc[None, :] - dce * ktp * yg - ddm * ag) / (1.0 + loop)
-        return yg + yi * current + 1.0, loop
+        return yg + yi * current + 1.0, loop, current
 
     damped = damping_enabled(ctrl)
-    peak = amp = None
+    peak = amp = effort = None
     if grid_t:
-        t_grid, loop = transmissibility(ps.yg, ps.yi, ps.ag, ps.ai, ps.uc, ps.grid_hz)
+        t_grid, loop, cur = transmissibility(ps.yg, ps.yi, ps.ag, ps.ai, ps.uc, ps.grid_hz)
+        effort = np.abs(cur).max(axis=1)
         mag = np.abs(t_grid)
         peak = mag.max(axis=1)
         lo, hi = AMPLIFICATION_BAND_HZ
@@ -219,14 +221,14 @@ def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True,
         if damped:
             loop = loop + ps.ai * ddm[None, :]
     rd = np.abs(1.0 + loop).min(axis=1)
-    y, _ = transmissibility(ps.yg_t, ps.yi_t, ps.ag_t, ps.ai_t, ps.uc_t, ps.target_hz)
+    y, _, _ = transmissibility(ps.yg_t, ps.yi_t, ps.ag_t, ps.ai_t, ps.uc_t, ps.target_hz)
     if poles:
         z = poles_from_matrices(ps.phi, ps.g_hold, ktp, drv, eb, ea,
                                 (ps.accel_rows, db, da) if damped else None)
         stable = (np.abs(z).max(axis=1) < 1.0 - 1e-9).tolist()
     else:
         stable = [True] * len(ps.factors)
-    return SetFigures(stable, rd.tolist(), np.abs(y), peak, amp)
+    return SetFigures(stable, rd.tolist(), np.abs(y), peak, amp, effort)
 
 
 # design variables: (name, lower, upper, log-scaled)
@@ -259,6 +261,12 @@ class DampingTargets:
 
     peak: float = 6.0
     amplification: float = 1.5
+    #: the valve current a ground motion may need at any frequency of the grid and plant of the
+    #: set, per metre [A/m]; 0: what the PI designed without damping needs (:func:`tune`).
+    #: Without the bound the search buys phase with gain near Nyquist (13.7 mA/um at 480 Hz
+    #: at 1 kHz, against 2.2 for the default controller at nominal) and the nonlinear plant
+    #: limit-cycles at 497 Hz on a 0.5 um sweep
+    max_current_a_per_m: float = 0.0
     #: the nominal plant's isolation may fall at most this far below the start controller's
     #: (percentage points, at every target frequency): the damping must not buy its peak with
     #: the isolation the plant is designed for
@@ -311,6 +319,7 @@ class Design:
     nominal_peak: float = math.nan
     worst_amplification: float = math.nan  # max |T| / |T passive| over the band and the set
     damping_met: bool = True  # the damping targets (if any) are met at every design point
+    worst_current_a_per_m: float = math.nan  # max |valve current / ground| over grid and set
 
 
 def _cost(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray, rd_min: float,
@@ -342,6 +351,9 @@ def _cost(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray, rd_min: flo
         cost += (math.log(max(peak / damp.peak, 1.0)) + math.log(max(amp / damp.amplification,
                                                                       1.0))
                  + 0.01 * math.log(peak))
+        assert figs.effort is not None  # a bound like the isolation's
+        cost += ISOLATION_WEIGHT * math.log(max(float(figs.effort.max())
+                                                / damp.max_current_a_per_m, 1.0))
     return cost
 
 
@@ -416,7 +428,8 @@ def _minimax(x0: FloatArray, ps: PlantSet, base: ControllerParams, variables: Va
              maxiter: int = 150) -> FloatArray:
     """The damping targets as what they are, a minimax: from ``x0``, minimise t subject to
     log(peak_p / peak target) <= t and log(amplification_p / its target) <= t at every design
-    point p, min |1 + L| >= ``rd_min`` (+ slack) everywhere, the worst-case isolation within
+    point p, min |1 + L| >= ``rd_min`` (+ slack) everywhere, the valve current per ground
+    motion within ``damp.max_current_a_per_m`` everywhere, the worst-case isolation within
     ``allowed`` and the nominal within ``damp.nominal_pct`` (SLSQP on the epigraph, finite
     differences; the maxima over the grid are smooth enough away from ties).  Stability is not
     a constraint here: the caller keeps the result only if its cost (poles included) is
@@ -435,14 +448,16 @@ def _minimax(x0: FloatArray, ps: PlantSet, base: ControllerParams, variables: Va
             except ValueError:  # outside the schema (the bounds are inside it: rounding)
                 n_p = len(ps.factors)
                 return (np.full(2 * n_p, 1e3),
-                        np.full(n_p + len(allowed) + len(nominal), -1e3))
+                        np.full(2 * n_p + len(allowed) + len(nominal), -1e3))
             fg = evaluate(ctrl, ps, poles=False, grid_t=True)
             assert fg.peak is not None and fg.amplification is not None
             goals = np.concatenate([np.log(fg.peak / damp.peak),
                                     np.log(fg.amplification / damp.amplification)])
             t = fg.abs_t
+            assert fg.effort is not None
             cons = np.concatenate([np.asarray(fg.min_return_difference) - rd_min
                                    - 1.05 * RD_SLACK,
+                                   math.log(damp.max_current_a_per_m) - np.log(fg.effort) - 1e-4,
                                    np.log(allowed) - np.log(t.max(axis=0)) - 1e-4,
                                    nominal - np.log(t[0])[: len(nominal)] - 1e-4])
             memo[key] = goals, 10.0 * cons
@@ -470,12 +485,15 @@ def summarize_design(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray,
     worst = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.worst_abs_t, strict=True)}
     nom = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.abs_t[0], strict=True)}
     peak, amp = float(figs.peak.max()), float(figs.amplification.max())
+    assert figs.effort is not None
+    effort = float(figs.effort.max())
     met = damp is None or (peak <= damp.peak + 1e-9 and amp <= damp.amplification + 1e-9
+                           and effort <= damp.max_current_a_per_m * (1.0 + 1e-6)
                            and all(nom[k] >= p - 1e-9
                                    for k, p in zip(keys, damp.nominal_pct, strict=False)))
     return Design(ctrl, rd_min, figs.all_stable and figs.worst_rd >= rd_min - 1e-9,
                   figs.worst_rd, worst, nom, float(np.max(figs.worst_abs_t / allowed)),
-                  peak, float(figs.peak[0]), amp, met)
+                  peak, float(figs.peak[0]), amp, met, effort)
 
 
 @dataclass
@@ -493,6 +511,7 @@ class TuneResult:
     undamped: dict[str, Any] = field(default_factory=dict)  # --active-damping: the PI alone
     seconds: float = 0.0  # wall time
     cpu_seconds: float = 0.0
+    max_current_a_per_m: float = math.nan  # --active-damping: the current bound used
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -527,9 +546,11 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
     pts = design_points(nominal, ranges, n_interior, seed)
     ps = PlantSet.build(nominal, sensor, pts, rate_hz, target_hz)
     allowed = 1.0 - np.asarray(target_pct, dtype=float) / 100.0
-    if damping is not None and not (damping.peak > 1.0 and damping.amplification > 0.0):
-        raise TuneError(f"damping targets: peak {damping.peak:g} must exceed 1 and the "
-                        f"amplification {damping.amplification:g} must be positive")
+    if damping is not None and not (damping.peak > 1.0 and damping.amplification > 0.0
+                                    and damping.max_current_a_per_m >= 0.0):
+        raise TuneError(f"damping targets: peak {damping.peak:g} must exceed 1, the "
+                        f"amplification {damping.amplification:g} must be positive and the "
+                        f"current bound {damping.max_current_a_per_m:g} A/m not negative")
     var = _variables(damping)
     baseline = summarize_design(base, ps, allowed, min_return_difference)
     if damping is not None:
@@ -562,10 +583,13 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                            damping_pole_hz=0.45 * rate_hz, damping_pole_ratio=0.5))
         if damping_enabled(base):
             pis.append(base)
+        if damping.max_current_a_per_m == 0.0:
+            damping = replace(damping, max_current_a_per_m=d0.worst_current_a_per_m)
         undamped = {"worst_rd": d0.worst_rd, "worst_iso_pct": d0.worst_iso_pct,
                     "nominal_iso_pct": d0.nominal_iso_pct, "worst_peak": d0.worst_peak,
                     "nominal_peak": d0.nominal_peak,
-                    "worst_amplification": d0.worst_amplification}
+                    "worst_amplification": d0.worst_amplification,
+                    "worst_current_a_per_m": d0.worst_current_a_per_m}
     starts = [from_params(c, rate_hz, var) for c in pis]
     keys = [f"{f:g}" for f in target_hz]
     # the main design first; each trade-off margin then starts from every design so far, and
@@ -609,11 +633,14 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
              "worst_iso_pct": {k: float(100 * (1 - t))
                                for k, t in zip(keys, chk.worst_abs_t, strict=True)},
              "worst_peak": float(chk.peak.max()),
-             "worst_amplification": float(chk.amplification.max())}
+             "worst_amplification": float(chk.amplification.max()),
+             "worst_current_a_per_m": float(np.max(chk.effort if chk.effort is not None
+                                                   else np.nan))}
     tradeoff: list[dict[str, Any]] = [
         {"min_return_difference": rd, "feasible": d.feasible, "worst_rd": d.worst_rd,
          "worst_iso_pct": d.worst_iso_pct, "nominal_iso_pct": d.nominal_iso_pct,
-         "worst_peak": d.worst_peak, "worst_amplification": d.worst_amplification}
+         "worst_peak": d.worst_peak, "worst_amplification": d.worst_amplification,
+         "worst_current_a_per_m": d.worst_current_a_per_m}
         for rd, d in sorted(designs.items())]
     if met:
         verdict = (f"every target met at every design point with min|1+L| >= "
@@ -631,6 +658,10 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                          f" worst amplification in {AMPLIFICATION_BAND_HZ[0]:g}-"
                          f"{AMPLIFICATION_BAND_HZ[1]:g} Hz {design.worst_amplification:.2f} "
                          f"(target <= {damping.amplification:g})")
+            if design.worst_current_a_per_m > damping.max_current_a_per_m * (1.0 + 1e-6):
+                short.append(f"worst current per ground motion "
+                             f"{1e-3 * design.worst_current_a_per_m:.2f} mA/um (bound "
+                             f"{1e-3 * damping.max_current_a_per_m:g})")
             short += [f"nominal {k} Hz: {design.nominal_iso_pct[k]:.1f} % < {p:.1f} % (the "
                       f"start controller's - {damping.nominal_slack_pct:g} points)"
                       for k, p in zip(keys, damping.nominal_pct, strict=True)
@@ -643,6 +674,8 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                        "nominal_iso_pct": baseline.nominal_iso_pct,
                        "worst_peak": baseline.worst_peak,
                        "worst_amplification": baseline.worst_amplification,
+                       "worst_current_a_per_m": baseline.worst_current_a_per_m,
                        "stable_everywhere": all(evaluate(base, ps).stable)},
                       tradeoff, verdict, undamped, time.monotonic() - t0,
-                      time.process_time() - c0)
+                      time.process_time() - c0,
+                      damping.max_current_a_per_m if damping is not None else math.nan)

@@ -15,7 +15,7 @@ import scipy.signal
 from hydro_iso.config import PACKAGE_ROOT, load_controller
 from hydro_iso.core.control import eval_poly
 from hydro_iso.core.damping import MachineAccelParams, MachineDamping, damping_tf, machine_accel
-from hydro_iso.core.ground import GroundMotion, Sines
+from hydro_iso.core.ground import Chirp, GroundMotion, Sines
 from hydro_iso.core.loop import simulate
 from hydro_iso.core.lti import closed_loop_poles, frequency_grid, loop_response, report
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
@@ -184,20 +184,26 @@ def test_tune_designs_the_damping_and_reports_the_peak() -> None:
     assert nominal.peak == pytest.approx(d.nominal_peak, rel=0.05)  # report's finer grid
     # the damping targets: the peak met (5.6), the amplification at the edge (1.503
     # against 1.5, the verdict says so), the nominal isolation within 3 points of the start's
-    assert d.worst_peak <= 6.0 and res.check["worst_peak"] <= 6.0
-    assert d.worst_amplification <= 1.52 and res.check["worst_amplification"] <= 1.52
+    # the damping bounded by the current the PI alone needs per ground motion (its gain near
+    # Nyquist: unbounded, the search bought phase there with 13.7 mA/um at 480 Hz); the issue's
+    # targets are then missed at 1 kHz (peak 6.8, amplification 1.70) and the verdict says so
+    assert res.max_current_a_per_m == pytest.approx(alone["worst_current_a_per_m"])
+    assert d.worst_current_a_per_m <= res.max_current_a_per_m * (1.0 + 1e-5)
+    assert d.worst_peak < 0.25 * alone["worst_peak"]
+    assert res.check["worst_peak"] <= 1.05 * d.worst_peak
     for f in ("5", "20"):
         assert d.nominal_iso_pct[f] >= res.baseline["nominal_iso_pct"][f] - 3.0 - 1e-3
-    assert res.targets_met == (d.worst_amplification <= 1.5)
+    assert res.targets_met == (d.worst_peak <= 6.0 and d.worst_amplification <= 1.5)
     if not res.targets_met:
-        assert "amplification" in res.verdict and "NOT" in res.verdict
+        assert "NOT" in res.verdict
+        assert ("peak" in res.verdict) == (d.worst_peak > 6.0)
 
 
 def test_tune_cli_damping_targets_need_the_option(capsys: pytest.CaptureFixture[str]) -> None:
     from hydro_iso.cli import main
 
     assert main(["tune", "--peak", "5"]) == 2
-    assert "--peak and --max-amplification are targets of --active-damping" in \
+    assert "--peak, --max-amplification and --max-current are targets of" in \
         capsys.readouterr().err
     assert main(["tune", "--active-damping", "--peak", "0.5"]) == 2
     assert "peak 0.5 must exceed 1" in capsys.readouterr().err
@@ -239,11 +245,12 @@ def test_damped_presets_meet_the_targets_on_their_set(preset: str, rate: float,
         at = loop_response(prm, ctrl, S, rate, np.array([5.0, 20.0])).transmissibility
         iso.append(100.0 * (1.0 - np.abs(at)))
     assert min(rds) >= 0.5
-    assert max(peaks) <= 1.02 * peak_target
-    if head_amp > 1.5:  # missed (1 kHz: by a hair): the verdict must say so
-        verdict = text.split("# Verdict:")[1].splitlines()[0]
-        assert "NOT" in verdict and "amplification" in verdict
-    assert max(amps) <= 1.02 * max(head_amp, 1.5)
+    verdict = text.split("# Verdict:")[1].splitlines()[0]
+    for head, target, word, got in ((head_worst, peak_target, "peak", peaks),
+                                    (head_amp, 1.5, "amplification", amps)):
+        if head > target:  # missed (1 kHz): the verdict must say so
+            assert "NOT" in verdict and word in verdict
+        assert max(got) <= 1.02 * max(head, target)
     assert np.min(iso, axis=0)[0] >= 90.0 and np.min(iso, axis=0)[1] >= 60.0
     nominal, default = report(P, ctrl, S, rate), report(P, base, S, rate)
     for k in ("5", "20"):
@@ -252,3 +259,8 @@ def test_damped_presets_meet_the_targets_on_their_set(preset: str, rate: float,
     assert peaks[0] == pytest.approx(head_nominal, rel=0.02)
     assert max(peaks) == pytest.approx(head_worst, rel=0.03)
     assert max(amps) == pytest.approx(head_amp, rel=0.03)
+    # and the nonlinear plant follows: a 0.5 um sweep through the mode's band neither saturates
+    # the valve nor limit-cycles (it did at 497 Hz, 20 mA, before the current bound)
+    sweep = GroundMotion((Chirp(0.5e-6, 40.0, 250.0, 3.0),), ramp_s=0.1)
+    run = simulate(sweep, 3.0, rate, P, ctrl, S, "nonlinear")
+    assert np.max(np.abs(run.current_a)) < 0.1 * P.valve_max_current_a
