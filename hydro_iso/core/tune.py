@@ -121,7 +121,8 @@ class PlantSet:
     @staticmethod
     def build(nominal: PlantParams, sensor: SensorParams, factors: list[dict[str, float]],
               rate_hz: float, target_hz: Sequence[float], n_grid: int = 300) -> PlantSet:
-        grid = np.geomspace(0.5, 0.49 * rate_hz, n_grid)
+        # (with the amplification band's edges: the ratio to the passive mount is steepest there)
+        grid = np.union1d(np.geomspace(0.5, 0.49 * rate_hz, n_grid), AMPLIFICATION_BAND_HZ)
         tf = np.asarray(target_hz, dtype=float)
         yi, ygt, yit, phis, gs, yg, ai, ag, ait, agt, rows = ([] for _ in range(11))
         for fac in factors:
@@ -157,6 +158,7 @@ class SetFigures:
     abs_t: FloatArray  # (P, K) |T| at the target frequencies
     peak: FloatArray | None = None  # (P,) max |T| over the grid
     amplification: FloatArray | None = None  # (P,) max |T| / |T passive| over the band
+    effort: FloatArray | None = None  # (P,) max |valve current / ground motion| [A/m], grid
 
     @property
     def all_stable(self) -> bool:
@@ -197,16 +199,17 @@ def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True,
 
     def transmissibility(yg: ComplexArray, yi: ComplexArray, ag: ComplexArray,
                          ai: ComplexArray, uc: ComplexArray, f: FloatArray
-                         ) -> tuple[ComplexArray, ComplexArray]:
+                         ) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
         dce, dff, ddm = (x[None, :] for x in parts(f))
         loop = dce * ktp * yi + ddm * ai
         current = ((dce + dff) * uc[None, :] - dce * ktp * yg - ddm * ag) / (1.0 + loop)
-        return yg + yi * current + 1.0, loop
+        return yg + yi * current + 1.0, loop, current
 
     damped = damping_enabled(ctrl)
-    peak = amp = None
+    peak = amp = effort = None
     if grid_t:
-        t_grid, loop = transmissibility(ps.yg, ps.yi, ps.ag, ps.ai, ps.uc, ps.grid_hz)
+        t_grid, loop, cur = transmissibility(ps.yg, ps.yi, ps.ag, ps.ai, ps.uc, ps.grid_hz)
+        effort = np.abs(cur).max(axis=1)
         mag = np.abs(t_grid)
         peak = mag.max(axis=1)
         lo, hi = AMPLIFICATION_BAND_HZ
@@ -218,14 +221,14 @@ def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True,
         if damped:
             loop = loop + ps.ai * ddm[None, :]
     rd = np.abs(1.0 + loop).min(axis=1)
-    y, _ = transmissibility(ps.yg_t, ps.yi_t, ps.ag_t, ps.ai_t, ps.uc_t, ps.target_hz)
+    y, _, _ = transmissibility(ps.yg_t, ps.yi_t, ps.ag_t, ps.ai_t, ps.uc_t, ps.target_hz)
     if poles:
         z = poles_from_matrices(ps.phi, ps.g_hold, ktp, drv, eb, ea,
                                 (ps.accel_rows, db, da) if damped else None)
         stable = (np.abs(z).max(axis=1) < 1.0 - 1e-9).tolist()
     else:
         stable = [True] * len(ps.factors)
-    return SetFigures(stable, rd.tolist(), np.abs(y), peak, amp)
+    return SetFigures(stable, rd.tolist(), np.abs(y), peak, amp, effort)
 
 
 # design variables: (name, lower, upper, log-scaled)
@@ -241,9 +244,13 @@ VARIABLES: tuple[tuple[str, float, float, bool], ...] = (
 Variables = tuple[tuple[str, float, float, bool], ...]
 #: the active damping's (``--active-damping``): gain [V per m/s^2], band-pass centre and width
 DAMPING_VARIABLES: Variables = (
-    ("damping_gain_v_per_m_s2", -2.0, 2.0, False),
+    ("damping_gain_v_per_m_s2", -3.0, 3.0, False),
     ("damping_hz", 20.0, 450.0, True),
-    ("damping_ratio", 0.05, 5.0, True),
+    ("damping_ratio", 0.05, 90.0, True),
+    ("damping_zero_hz", 20.0, 450.0, True),
+    ("damping_zero_ratio", 0.05, 3.0, True),
+    ("damping_pole_hz", 20.0, 1000.0, True),
+    ("damping_pole_ratio", 0.05, 3.0, True),
 )
 
 
@@ -254,6 +261,18 @@ class DampingTargets:
 
     peak: float = 6.0
     amplification: float = 1.5
+    #: the valve current a ground motion may need at any frequency of the grid and plant of the
+    #: set, per metre [A/m]; 0: what the PI designed without damping needs (:func:`tune`).
+    #: Without the bound the search buys phase with gain near Nyquist (13.7 mA/um at 480 Hz
+    #: at 1 kHz, against 2.2 for the default controller at nominal) and the nonlinear plant
+    #: limit-cycles at 497 Hz on a 0.5 um sweep
+    max_current_a_per_m: float = 0.0
+    #: the nominal plant's isolation may fall at most this far below the start controller's
+    #: (percentage points, at every target frequency): the damping must not buy its peak with
+    #: the isolation the plant is designed for
+    nominal_slack_pct: float = 3.0
+    #: filled in by :func:`tune`: the nominal isolation to keep [%] per target frequency
+    nominal_pct: tuple[float, ...] = ()
 
 
 def _variables(damp: DampingTargets | None) -> Variables:
@@ -263,8 +282,8 @@ def _variables(damp: DampingTargets | None) -> Variables:
 def _bounds(rate_hz: float, variables: Variables = VARIABLES) -> list[tuple[float, float]]:
     out = []
     for name, lo, hi, log in variables:
-        if name in ("notch_hz", "damping_hz"):
-            hi = min(hi, 0.45 * rate_hz)
+        if name in ("notch_hz", "damping_hz", "damping_zero_hz", "damping_pole_hz"):
+            hi = min(hi, (0.48 if name == "damping_pole_hz" else 0.45) * rate_hz)
         out.append((math.log(lo), math.log(hi)) if log else (lo, hi))
     return out
 
@@ -300,6 +319,7 @@ class Design:
     nominal_peak: float = math.nan
     worst_amplification: float = math.nan  # max |T| / |T passive| over the band and the set
     damping_met: bool = True  # the damping targets (if any) are met at every design point
+    worst_current_a_per_m: float = math.nan  # max |valve current / ground| over grid and set
 
 
 def _cost(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray, rd_min: float,
@@ -323,11 +343,17 @@ def _cost(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray, rd_min: flo
     cost = excess + 0.01 * float(np.sum(np.log(np.maximum(ratio, 1e-6))))
     if damp is not None:
         cost += (ISOLATION_WEIGHT - 1.0) * excess  # the isolation comes first
+        if damp.nominal_pct:
+            nom = figs.abs_t[0] / (1.0 - np.asarray(damp.nominal_pct) / 100.0)
+            cost += ISOLATION_WEIGHT * float(np.sum(np.log(np.maximum(nom, 1.0))))
         assert figs.peak is not None and figs.amplification is not None
         peak, amp = float(figs.peak.max()), float(figs.amplification.max())
         cost += (math.log(max(peak / damp.peak, 1.0)) + math.log(max(amp / damp.amplification,
                                                                       1.0))
                  + 0.01 * math.log(peak))
+        assert figs.effort is not None  # a bound like the isolation's
+        cost += ISOLATION_WEIGHT * math.log(max(float(figs.effort.max())
+                                                / damp.max_current_a_per_m, 1.0))
     return cost
 
 
@@ -341,17 +367,30 @@ RD_SLACK = 0.002
 
 #: differential-evolution population (the starting controller is one member)
 POPULATION = 24
+#: with damping targets: the population of the damped searches and the number of seeds the
+#: main one is run from (the best kept)
+DAMPED_POPULATION = 40
+DAMPED_RESTARTS = 1
+#: with damping targets: the margin steps below the required one the design is continued from
+CONTINUATION = (0.2, 0.1)
+#: with damping targets: the minimax (:func:`_minimax`) of the required margin's search starts
+#: from this many of the best members of the final population, as do the continuation steps
+#: below it (the larger margins of the trade-off from one)
+MINIMAX_STARTS = 3
 
 
 def _design(ps: PlantSet, base: ControllerParams, starts: list[FloatArray], allowed: FloatArray,
             rd_min: float, seed: int, maxiter: int, maxfev: int = 800,
-            damp: DampingTargets | None = None, variables: Variables | None = None) -> Design:
+            damp: DampingTargets | None = None, variables: Variables | None = None,
+            minimax_starts: int = 1) -> Design:
     variables = variables if variables is not None else _variables(damp)
     bounds = _bounds(ps.rate_hz, variables)
 
+    lo_b, hi_b = np.array(bounds).T
+
     def f(x: FloatArray) -> float:
-        try:
-            ctrl = to_params(x, base, variables)
+        try:  # (Nelder-Mead is unbounded: a point outside is the nearest one inside)
+            ctrl = to_params(np.clip(x, lo_b, hi_b), base, variables)
         except ValueError:  # a parameter outside its schema range (e.g. notch at Nyquist)
             return 1e6
         return _cost(ctrl, ps, allowed, rd_min, damp)
@@ -359,7 +398,7 @@ def _design(ps: PlantSet, base: ControllerParams, starts: list[FloatArray], allo
     pop = np.array(starts)
     if maxiter > 0:
         rng = np.random.default_rng(seed)
-        extra = POPULATION - len(starts)
+        extra = (POPULATION if damp is None else DAMPED_POPULATION) - len(starts)
         if extra > 0:
             lo, hi = np.array(bounds).T
             pop = np.vstack([pop, lo + (hi - lo) * rng.uniform(size=(extra, len(bounds)))])
@@ -367,14 +406,75 @@ def _design(ps: PlantSet, base: ControllerParams, starts: list[FloatArray], allo
             f, bounds, init=pop, maxiter=maxiter, seed=seed, polish=False, tol=1e-6,
             mutation=(0.4, 0.9), recombination=0.8)
         x0 = res.x
+        order = np.argsort(res.population_energies)
+        seeds = [res.population[i] for i in order[:minimax_starts]]
     else:
         x0 = min(starts, key=f)
-    nm = scipy.optimize.minimize(f, x0, method="Nelder-Mead",
-                                 options={"maxfev": maxfev, "xatol": 1e-5, "fatol": 1e-7})
-    x = nm.x if nm.fun <= f(x0) else x0
+        seeds = [x0]
+    if damp is None:
+        nm = scipy.optimize.minimize(f, x0, method="Nelder-Mead",
+                                     options={"maxfev": maxfev, "xatol": 1e-5, "fatol": 1e-7})
+        x = nm.x if nm.fun <= f(x0) else x0
+    else:  # the minimax (not Nelder-Mead) from the search's best members
+        x = min([x0, *(_minimax(xs, ps, base, variables, allowed, rd_min, damp)
+                       for xs in seeds)], key=f)
     x = np.clip(x, *np.array(bounds).T)
     ctrl = to_params(x, base, variables)
     return summarize_design(ctrl, ps, allowed, rd_min, damp)
+
+
+def _minimax(x0: FloatArray, ps: PlantSet, base: ControllerParams, variables: Variables,
+             allowed: FloatArray, rd_min: float, damp: DampingTargets,
+             maxiter: int = 150) -> FloatArray:
+    """The damping targets as what they are, a minimax: from ``x0``, minimise t subject to
+    log(peak_p / peak target) <= t and log(amplification_p / its target) <= t at every design
+    point p, min |1 + L| >= ``rd_min`` (+ slack) everywhere, the valve current per ground
+    motion within ``damp.max_current_a_per_m`` everywhere, the worst-case isolation within
+    ``allowed`` and the nominal within ``damp.nominal_pct`` (SLSQP on the epigraph, finite
+    differences; the maxima over the grid are smooth enough away from ties).  Stability is not
+    a constraint here: the caller keeps the result only if its cost (poles included) is
+    lower."""
+    bounds = _bounds(ps.rate_hz, variables)
+    lo, hi = np.array(bounds).T
+    nominal = (np.log(1.0 - np.asarray(damp.nominal_pct) / 100.0) if damp.nominal_pct
+               else np.zeros(0))
+    memo: dict[bytes, tuple[FloatArray, FloatArray]] = {}
+
+    def figures(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        key = x.tobytes()
+        if key not in memo:
+            try:
+                ctrl = to_params(np.clip(x, lo, hi), base, variables)
+            except ValueError:  # outside the schema (the bounds are inside it: rounding)
+                n_p = len(ps.factors)
+                return (np.full(2 * n_p, 1e3),
+                        np.full(2 * n_p + len(allowed) + len(nominal), -1e3))
+            fg = evaluate(ctrl, ps, poles=False, grid_t=True)
+            assert fg.peak is not None and fg.amplification is not None
+            goals = np.concatenate([np.log(fg.peak / damp.peak),
+                                    np.log(fg.amplification / damp.amplification)])
+            t = fg.abs_t
+            assert fg.effort is not None
+            cons = np.concatenate([np.asarray(fg.min_return_difference) - rd_min
+                                   - 1.05 * RD_SLACK,
+                                   math.log(damp.max_current_a_per_m) - np.log(fg.effort) - 1e-4,
+                                   np.log(allowed) - np.log(t.max(axis=0)) - 1e-4,
+                                   nominal - np.log(t[0])[: len(nominal)] - 1e-4])
+            memo[key] = goals, 10.0 * cons
+        return memo[key]
+
+    n = len(x0)
+    z0 = np.append(x0, float(figures(np.asarray(x0))[0].max()))
+    grad = np.zeros(n + 1)
+    grad[-1] = 1.0
+    res = scipy.optimize.minimize(
+        lambda z: float(z[-1]), z0, jac=lambda z: grad, method="SLSQP",
+        bounds=[*bounds, (-10.0, 10.0)],
+        constraints=[{"type": "ineq", "fun": lambda z: z[-1] - figures(z[:-1])[0]},
+                     {"type": "ineq", "fun": lambda z: figures(z[:-1])[1]}],
+        options={"maxiter": maxiter, "ftol": 1e-6})
+    out: FloatArray = np.clip(res.x[:-1], lo, hi)
+    return out
 
 
 def summarize_design(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray,
@@ -385,10 +485,15 @@ def summarize_design(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray,
     worst = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.worst_abs_t, strict=True)}
     nom = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.abs_t[0], strict=True)}
     peak, amp = float(figs.peak.max()), float(figs.amplification.max())
-    met = damp is None or (peak <= damp.peak + 1e-9 and amp <= damp.amplification + 1e-9)
+    assert figs.effort is not None
+    effort = float(figs.effort.max())
+    met = damp is None or (peak <= damp.peak + 1e-9 and amp <= damp.amplification + 1e-9
+                           and effort <= damp.max_current_a_per_m * (1.0 + 1e-6)
+                           and all(nom[k] >= p - 1e-9
+                                   for k, p in zip(keys, damp.nominal_pct, strict=False)))
     return Design(ctrl, rd_min, figs.all_stable and figs.worst_rd >= rd_min - 1e-9,
                   figs.worst_rd, worst, nom, float(np.max(figs.worst_abs_t / allowed)),
-                  peak, float(figs.peak[0]), amp, met)
+                  peak, float(figs.peak[0]), amp, met, effort)
 
 
 @dataclass
@@ -406,6 +511,7 @@ class TuneResult:
     undamped: dict[str, Any] = field(default_factory=dict)  # --active-damping: the PI alone
     seconds: float = 0.0  # wall time
     cpu_seconds: float = 0.0
+    max_current_a_per_m: float = math.nan  # --active-damping: the current bound used
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -440,11 +546,16 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
     pts = design_points(nominal, ranges, n_interior, seed)
     ps = PlantSet.build(nominal, sensor, pts, rate_hz, target_hz)
     allowed = 1.0 - np.asarray(target_pct, dtype=float) / 100.0
-    if damping is not None and not (damping.peak > 1.0 and damping.amplification > 0.0):
-        raise TuneError(f"damping targets: peak {damping.peak:g} must exceed 1 and the "
-                        f"amplification {damping.amplification:g} must be positive")
+    if damping is not None and not (damping.peak > 1.0 and damping.amplification > 0.0
+                                    and damping.max_current_a_per_m >= 0.0):
+        raise TuneError(f"damping targets: peak {damping.peak:g} must exceed 1, the "
+                        f"amplification {damping.amplification:g} must be positive and the "
+                        f"current bound {damping.max_current_a_per_m:g} A/m not negative")
     var = _variables(damping)
-    baseline = summarize_design(base, ps, allowed, min_return_difference, damping)
+    baseline = summarize_design(base, ps, allowed, min_return_difference)
+    if damping is not None:
+        damping = replace(damping, nominal_pct=tuple(
+            v - damping.nominal_slack_pct for v in baseline.nominal_iso_pct.values()))
     # starts: the given controller and detuned copies of it (less loop gain, more margin);
     # with damping also each of them with a moderate band-pass around the mode
     pis = [base] + [replace(base, kp=base.kp * g, ki_per_s=base.ki_per_s * g)
@@ -465,12 +576,20 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                                    damping_ratio=r)
                            for g, f, r in ((0.2, 300.0, 2.0), (0.1, 300.0, 4.0),
                                            (0.06, 220.0, 2.0), (0.03, 150.0, 1.0))]
+        # and a broad band-pass (a high-pass at a few Hz) behind a second-order lead: zeros
+        # below the mode, poles near Nyquist
+        pis.append(replace(d0.ctrl, damping_gain_v_per_m_s2=0.2, damping_hz=120.0,
+                           damping_ratio=10.0, damping_zero_hz=60.0, damping_zero_ratio=0.7,
+                           damping_pole_hz=0.45 * rate_hz, damping_pole_ratio=0.5))
         if damping_enabled(base):
             pis.append(base)
+        if damping.max_current_a_per_m == 0.0:
+            damping = replace(damping, max_current_a_per_m=d0.worst_current_a_per_m)
         undamped = {"worst_rd": d0.worst_rd, "worst_iso_pct": d0.worst_iso_pct,
                     "nominal_iso_pct": d0.nominal_iso_pct, "worst_peak": d0.worst_peak,
                     "nominal_peak": d0.nominal_peak,
-                    "worst_amplification": d0.worst_amplification}
+                    "worst_amplification": d0.worst_amplification,
+                    "worst_current_a_per_m": d0.worst_current_a_per_m}
     starts = [from_params(c, rate_hz, var) for c in pis]
     keys = [f"{f:g}" for f in target_hz]
     # the main design first; each trade-off margin then starts from every design so far, and
@@ -479,11 +598,23 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
     designs: dict[float, Design] = {}
     order = sorted({*tradeoff_margins, min_return_difference},
                    key=lambda r: (r != min_return_difference, abs(r - min_return_difference)))
+    if damping is not None:
+        # a continuation in the margin: smaller margins first (their designs reach the damping
+        # targets more easily), each a start of the next, the larger ones after; the steps
+        # are in the trade-off too
+        steps = {round(min_return_difference - d, 6) for d in CONTINUATION}
+        order = sorted({*order, *(r for r in steps if r > 0.0)},
+                       key=lambda r: (r > min_return_difference, r))
     for rd in order:
         main = rd == min_return_difference
         st = starts + [from_params(d.ctrl, rate_hz, var) for d in designs.values()]
-        designs[rd] = _design(ps, base, st, allowed_d, rd, seed,
-                              maxiter if main else maxiter // 3, 800 if main else 300, damping)
+        # with damping the landscape has many local minima (the worst case over the set of a
+        # peak and a band maximum): the main search is restarted from other seeds, the best kept
+        tries = [_design(ps, base, st, allowed_d, rd, seed + k,
+                         maxiter if main else maxiter // 3, 800 if main else 300, damping,
+                         minimax_starts=MINIMAX_STARTS if rd <= min_return_difference else 1)
+                 for k in range(DAMPED_RESTARTS if main and damping is not None else 1)]
+        designs[rd] = min(tries, key=lambda d: _cost(d.ctrl, ps, allowed_d, rd, damping))
     for rd in designs:
         costs = [(_cost(d.ctrl, ps, allowed_d, rd, damping), i)
                  for i, d in enumerate(designs.values())]
@@ -502,11 +633,14 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
              "worst_iso_pct": {k: float(100 * (1 - t))
                                for k, t in zip(keys, chk.worst_abs_t, strict=True)},
              "worst_peak": float(chk.peak.max()),
-             "worst_amplification": float(chk.amplification.max())}
+             "worst_amplification": float(chk.amplification.max()),
+             "worst_current_a_per_m": float(np.max(chk.effort if chk.effort is not None
+                                                   else np.nan))}
     tradeoff: list[dict[str, Any]] = [
         {"min_return_difference": rd, "feasible": d.feasible, "worst_rd": d.worst_rd,
          "worst_iso_pct": d.worst_iso_pct, "nominal_iso_pct": d.nominal_iso_pct,
-         "worst_peak": d.worst_peak, "worst_amplification": d.worst_amplification}
+         "worst_peak": d.worst_peak, "worst_amplification": d.worst_amplification,
+         "worst_current_a_per_m": d.worst_current_a_per_m}
         for rd, d in sorted(designs.items())]
     if met:
         verdict = (f"every target met at every design point with min|1+L| >= "
@@ -524,6 +658,14 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                          f" worst amplification in {AMPLIFICATION_BAND_HZ[0]:g}-"
                          f"{AMPLIFICATION_BAND_HZ[1]:g} Hz {design.worst_amplification:.2f} "
                          f"(target <= {damping.amplification:g})")
+            if design.worst_current_a_per_m > damping.max_current_a_per_m * (1.0 + 1e-6):
+                short.append(f"worst current per ground motion "
+                             f"{1e-3 * design.worst_current_a_per_m:.2f} mA/um (bound "
+                             f"{1e-3 * damping.max_current_a_per_m:g})")
+            short += [f"nominal {k} Hz: {design.nominal_iso_pct[k]:.1f} % < {p:.1f} % (the "
+                      f"start controller's - {damping.nominal_slack_pct:g} points)"
+                      for k, p in zip(keys, damping.nominal_pct, strict=True)
+                      if design.nominal_iso_pct[k] < p - 1e-9]
         verdict = (f"margin met, targets NOT all reachable over the set ({'; '.join(short)}); "
                    "the trade-off shows what a smaller margin would buy")
     return TuneResult(design, dict(zip(keys, map(float, target_pct), strict=True)), met,
@@ -532,6 +674,8 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                        "nominal_iso_pct": baseline.nominal_iso_pct,
                        "worst_peak": baseline.worst_peak,
                        "worst_amplification": baseline.worst_amplification,
+                       "worst_current_a_per_m": baseline.worst_current_a_per_m,
                        "stable_everywhere": all(evaluate(base, ps).stable)},
                       tradeoff, verdict, undamped, time.monotonic() - t0,
-                      time.process_time() - c0)
+                      time.process_time() - c0,
+                      damping.max_current_a_per_m if damping is not None else math.nan)
