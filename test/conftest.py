@@ -24,6 +24,22 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 #: checks a module fixture's output is useless.)
 
 
+@pytest.fixture(autouse=True)
+def _keep_this_process_scheduling() -> Iterator[None]:
+    """Every test leaves the test process's scheduling and CPU affinity as it found them
+    (restored, with a warning naming the test): node processes started by later tests inherit
+    both, and a test process left on one CPU put every later loop on one core."""
+    before = os.sched_getscheduler(0), os.sched_getparam(0), os.sched_getaffinity(0)
+    yield
+    after = os.sched_getscheduler(0), os.sched_getparam(0), os.sched_getaffinity(0)
+    if after != before:
+        os.sched_setscheduler(0, before[0], before[1])
+        os.sched_setaffinity(0, before[2])
+        import warnings
+        warnings.warn(f"the test changed this process's scheduling or CPUs: {before} -> "
+                      f"{after}; restored", stacklevel=1)
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         for mark in item.iter_markers("flaky"):

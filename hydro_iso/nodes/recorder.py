@@ -34,6 +34,7 @@ disk (everything up to the last complete flush), how many were lost and how to r
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import signal
@@ -402,12 +403,12 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
     The calling thread (and so the middleware's threads created after it) runs SCHED_FIFO at
     the recorder's role priority, below the loop nodes (:data:`~hydro_iso.nodes.spin.
     ROLE_RT_PRIORITY`), where permitted, and then on the plant's CPU (:func:`~hydro_iso.nodes.
-    spin.role_cpus`)."""
+    spin.role_cpus`); both are restored on return (``hydro-iso record`` may run inside another
+    program, e.g. a test process, whose later children would inherit them)."""
     from hydro_iso.nodes.spin import (
         choose_recorder_transports,
         default_rt_priority,
         role_cpus,
-        set_process_cpus,
         set_realtime_priority,
     )
 
@@ -415,14 +416,23 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
     if transports is not None:
         print(f"hydro-iso record: transports {transports}", file=sys.stderr)
     priority = default_rt_priority("recorder")
+    before = os.sched_getscheduler(0), os.sched_getparam(0), os.sched_getaffinity(0)
     problem = set_realtime_priority(priority) if priority > 0 else None
     if problem is not None:
         print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
     # beside the plant, below it (spin.ROLE_CPUS_NOTE); a narrower affinity (taskset) is kept
-    cpus = role_cpus("recorder", frozenset(os.sched_getaffinity(0)),
-                     priority > 0 and problem is None)
-    if cpus is not None:
-        set_process_cpus(cpus)
+    cpus = role_cpus("recorder", frozenset(before[2]), priority > 0 and problem is None)
+    if cpus is not None:  # this thread, and the threads it starts from now on
+        os.sched_setaffinity(0, cpus)
+    try:
+        return _record(config, ros_args)
+    finally:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, before[0], before[1])
+            os.sched_setaffinity(0, before[2])
+
+
+def _record(config: RecorderConfig, ros_args: Sequence[str] | None) -> int:
     context = Context()
     rclpy.init(args=list(ros_args) if ros_args else None, context=context)
     try:
