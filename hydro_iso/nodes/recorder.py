@@ -34,7 +34,6 @@ disk (everything up to the last complete flush), how many were lost and how to r
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
 import os
 import signal
@@ -410,26 +409,23 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
         default_rt_priority,
         role_cpus,
         set_realtime_priority,
+        thread_scheduling_kept,
     )
 
     transports = choose_recorder_transports(os.environ)
     if transports is not None:
         print(f"hydro-iso record: transports {transports}", file=sys.stderr)
     priority = default_rt_priority("recorder")
-    before = os.sched_getscheduler(0), os.sched_getparam(0), os.sched_getaffinity(0)
-    problem = set_realtime_priority(priority) if priority > 0 else None
-    if problem is not None:
-        print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
-    # beside the plant, below it (spin.ROLE_CPUS_NOTE); a narrower affinity (taskset) is kept
-    cpus = role_cpus("recorder", frozenset(before[2]), priority > 0 and problem is None)
-    if cpus is not None:  # this thread, and the threads it starts from now on
-        os.sched_setaffinity(0, cpus)
-    try:
+    with thread_scheduling_kept():
+        allowed = frozenset(os.sched_getaffinity(0))
+        problem = set_realtime_priority(priority) if priority > 0 else None
+        if problem is not None:
+            print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
+        # beside the plant, below it (spin.role_cpus); a narrower affinity (taskset) is kept
+        cpus = role_cpus("recorder", allowed, priority > 0 and problem is None)
+        if cpus is not None:  # this thread, and the threads it starts from now on
+            os.sched_setaffinity(0, cpus)
         return _record(config, ros_args)
-    finally:
-        with contextlib.suppress(OSError):
-            os.sched_setscheduler(0, before[0], before[1])
-            os.sched_setaffinity(0, before[2])
 
 
 def _record(config: RecorderConfig, ros_args: Sequence[str] | None) -> int:

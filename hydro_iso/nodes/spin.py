@@ -14,7 +14,7 @@ loop as ``hydro-iso run`` (which sets none of it):
   no ``CAP_SYS_NICE``, ``ulimit -r`` 0) the node logs one warning and runs normally.
 * **CPUs** by role (:func:`role_cpus`, the ``cpus`` parameter, read-only): at SCHED_FIFO on 2
   or more CPUs the plant and the recorder (below it) run on the last CPU; the controller and
-  the ground emulator may use any (see :data:`ROLE_CPUS_NOTE` for what that changed).
+  the ground emulator may use any (see :func:`role_cpus` for what that changed).
 * **Transport**: a realtime node uses Fast DDS's UDPv4 transport only, never shared memory
   (see :data:`REALTIME_TRANSPORTS`): unless ``FASTDDS_BUILTIN_TRANSPORTS`` or
   ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, it sets ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, and
@@ -51,7 +51,8 @@ import signal
 import sys
 import tempfile
 import threading
-from collections.abc import Callable, Mapping, MutableMapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, MutableMapping, Sequence
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import FrameType
@@ -103,21 +104,6 @@ ROLE_RT_PRIORITY: Mapping[str, int] = {"plant": 30, "controller": 28, "ground_em
                                        "recorder": 20}
 RT_PRIORITY_PARAM = "rt_priority"
 CPUS_PARAM = "cpus"
-#: Why (``hydro-iso bench --only realtime_1khz --seconds 10``, 2 cores, a nice 19 optimiser
-#: and tests beside it, load 2-7, alternating runs; offline isolation 63.1 %):
-#:
-#: * unpinned: isolation 43.2/53.9/34.1 %, recorder drops 744/2786/4263, e2e p99 6.3-8.4 ms,
-#:   CPU 168-176 % (the plant alone: 76-83 %, its threads migrating between the cores);
-#: * plant on CPU 1, controller and ground emulator on CPU 0: 0 drops in 9 runs, CPU 143-162 %,
-#:   but isolation 38-58 %: the ground emulator, lowest on CPU 0, fell behind by 20+ samples
-#:   (command generator restarts) and with a driver in the plant's place it starved (the
-#:   controller reported it silent);
-#: * plant and recorder on CPU 1, controller and ground emulator free (this): 59.0/61.0/59.3 %,
-#:   0 drops, e2e p99 1.4-1.8 ms, CPU 149-152 % (recorder 13-18 % instead of 27 %).
-#:
-#: The plant and the controller on one CPU was worse than unpinned (e2e p99 15 ms): the
-#: controller answers while the plant publishes.
-ROLE_CPUS_NOTE = "plant and recorder on the last CPU; controller and ground emulator on any"
 EXECUTOR_ENV = "HYDRO_ISO_EXECUTOR"  # events (default) | single, for comparisons
 GC_ENV = "HYDRO_ISO_GC"  # freeze (default) | manual | default
 GC_PERIOD_S = 0.1
@@ -168,17 +154,34 @@ def set_realtime_priority(priority: int) -> str | None:
     return None
 
 
+def process_threads() -> list[int]:
+    """The thread ids of this process (``[0]``, the calling thread, if /proc is unreadable)."""
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+@contextmanager
+def thread_scheduling_kept() -> Iterator[None]:
+    """Restore the calling thread's scheduling policy, priority and CPU affinity on exit; what
+    it sets meanwhile is inherited by the threads it starts (e.g. the middleware's)."""
+    before = os.sched_getscheduler(0), os.sched_getparam(0), os.sched_getaffinity(0)
+    try:
+        yield
+    finally:
+        with suppress(OSError):
+            os.sched_setscheduler(0, before[0], before[1])
+            os.sched_setaffinity(0, before[2])
+
+
 def set_process_priority(priority: int) -> str | None:
     """Every thread of this process SCHED_FIFO ``priority`` (0: normal scheduling).
 
     Returns None on success, else the reason (the threads already moved keep the new policy).
     """
-    try:
-        tids = [int(t) for t in os.listdir("/proc/self/task")]
-    except OSError:
-        tids = [0]
     policy = os.SCHED_FIFO if priority > 0 else os.SCHED_OTHER
-    for tid in tids:
+    for tid in process_threads():
         try:
             os.sched_setscheduler(tid, policy, os.sched_param(max(priority, 0)))
         except ProcessLookupError:  # the thread ended meanwhile
@@ -283,9 +286,27 @@ class ProcessSetup:
         return f"process: {sched} ({self.role}), {cpus}, transports {transports}"
 
 
+# Why the plant and the recorder share the last CPU (``hydro-iso bench --only realtime_1khz
+# --seconds 10``, 2 cores, a nice 19 optimiser and tests beside it, load 2-7, alternating runs;
+# offline isolation 63.1 %):
+#
+# * unpinned: isolation 43.2/53.9/34.1 %, recorder drops 744/2786/4263, e2e p99 6.3-8.4 ms,
+#   CPU 168-176 % (the plant alone: 76-83 %, its threads migrating between the cores);
+# * plant on CPU 1, controller and ground emulator on CPU 0: 0 drops in 9 runs, CPU 143-162 %,
+#   but isolation 38-58 %: the ground emulator, lowest on CPU 0, fell behind by 20+ samples
+#   (command generator restarts) and with a driver in the plant's place it starved (the
+#   controller reported it silent);
+# * plant and recorder on CPU 1, controller and ground emulator free (this): 59.0/61.0/59.3 %,
+#   0 drops, e2e p99 1.4-1.8 ms, CPU 149-152 % (recorder 13-18 % instead of 27 %).
+#
+# The plant and the controller on one CPU was worse than unpinned (e2e p99 15 ms): the
+# controller answers while the plant publishes.
+
+
 def role_cpus(role: str, allowed: frozenset[int], fifo: bool) -> frozenset[int] | None:
-    """The CPUs of ``cpus: auto`` (see :data:`ROLE_CPUS_NOTE`); None: no pinning (fewer than
-    2 CPUs, normal scheduling, or a role that may run anywhere)."""
+    """The CPUs of ``cpus: auto``: the plant and the recorder (below it) on the last CPU (why:
+    the comment above); None: no pinning (fewer than 2 CPUs, normal scheduling, or a role that
+    may run anywhere: the controller, the ground emulator)."""
     if not fifo or len(allowed) < 2 or role not in ("plant", "recorder"):
         return None
     return frozenset({max(allowed)})
@@ -312,11 +333,7 @@ def resolve_cpus(text: str, role: str, allowed: frozenset[int], fifo: bool
 
 def set_process_cpus(cpus: frozenset[int]) -> None:
     """Every thread of this process (and the threads it starts later) on ``cpus``."""
-    try:
-        tids = [int(t) for t in os.listdir("/proc/self/task")]
-    except OSError:
-        tids = [0]
-    for tid in tids:
+    for tid in process_threads():
         try:
             os.sched_setaffinity(tid, cpus)
         except ProcessLookupError:  # the thread ended meanwhile

@@ -38,6 +38,8 @@ class Loop:
         from rclpy.experimental.events_executor import EventsExecutor
         from rclpy.node import Node
 
+        from hydro_iso.nodes.spin import thread_scheduling_kept
+
         self.work = work
         # scheduling (SCHED_FIFO by role) and transport are the node processes' own choice,
         # as under ros2 run and hydro-iso run
@@ -47,19 +49,15 @@ class Loop:
         # the probe's middleware threads (created with its node, inheriting the creating
         # thread's policy) run SCHED_FIFO below the nodes too: at normal scheduling, behind the
         # loop's threads, they delivered the controller's /diagnostics up to seconds late
-        policy = os.sched_getscheduler(0), os.sched_getparam(0)
-        with suppress(OSError, AttributeError):
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PROBE_RT_PRIORITY))
-        try:
+        with thread_scheduling_kept():
+            with suppress(OSError, AttributeError):
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PROBE_RT_PRIORITY))
             rclpy.init(context=self.ctx, domain_id=domain_id)
             self.obs = Observation()
             self.node = Node("fault_probe", context=self.ctx)
             self._make_probe()
             self.executor = EventsExecutor(context=self.ctx)
             self.executor.add_node(self.node)
-        finally:
-            with suppress(OSError, AttributeError):
-                os.sched_setscheduler(0, *policy)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="probe", daemon=True)
         self._thread.start()
