@@ -19,7 +19,7 @@ import os
 import re
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Final, TypeVar
 
@@ -30,6 +30,7 @@ from hydro_iso.core.params import (
     NODE_SCHEMA,
     ControllerParams,
     LoopParams,
+    MachineAccelParams,
     ParameterError,
     PlantParams,
     ProcessParams,
@@ -218,6 +219,8 @@ class Settings:
     plant: PlantParams
     sensor: SensorParams
     loop: LoopParams
+    #: the plant node's emulated machine accelerometer (what active damping measures)
+    machine: MachineAccelParams = field(default_factory=MachineAccelParams)
 
 
 def load_settings(path: Path | None = None) -> Settings:
@@ -232,7 +235,8 @@ def load_settings(path: Path | None = None) -> Settings:
         check_known(vals, node, str(path))
     return Settings(pick(PlantParams, plant_vals, str(path)),
                     pick(SensorParams, ctrl_vals, str(path)),
-                    pick(LoopParams, plant_vals, str(path)))
+                    pick(LoopParams, plant_vals, str(path)),
+                    pick(MachineAccelParams, plant_vals, str(path)))
 
 
 def _resolve(name: str, folder: str) -> Path:

@@ -28,7 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "drop-ground@T:N, late-ground@T:N, dup-ground@T:N, freeze-ground@T:N "
                         "(N ground samples), stall-controller@T:S, stall-ground@T:S, "
                         "restart-controller@T:S, restart-plant@T:S (S seconds), "
-                        "start-controller@T; modelled on what the nodes do "
+                        "start-controller@T, delay-command@T:N (every command from T on "
+                        "N samples later: extra loop delay); modelled on what the nodes do "
                         "(hydro_iso.core.injection)")
     add_model_arguments(parser)
 

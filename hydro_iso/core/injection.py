@@ -29,6 +29,11 @@ restart-plant       s        the plant (or its driver) dies at T: no feedback, v
                              0 A; a new plant starts ARG s later from rest on the moving
                              ground (a new watchdog: commands answering the old plant's
                              samples are dropped)
+delay-command       samples  every command from T on reaches the plant ARG periods later
+                             (ARG whole samples of loop delay beyond the one of computation,
+                             to the end of the run: a realtime command that arrives after
+                             the next sample instant is one; the plant holds the previous
+                             command meanwhile). ``lti``'s ``extra_delay_samples``
 =================== ======== ===========================================================
 """
 
@@ -49,6 +54,7 @@ KINDS: dict[str, tuple[str, float]] = {
     "start-controller": ("", 0.0),
     "restart-controller": ("s", 0.0),
     "restart-plant": ("s", 1.0),
+    "delay-command": ("samples", 1.0),
 }
 
 
@@ -99,6 +105,7 @@ class FaultPlan:
         self.controller_starts: set[int] = set()  # a new controller process at this period
         self.plant_down: set[int] = set()
         self.plant_starts: set[int] = set()
+        self._command_delay: list[tuple[int, int]] = []  # (from period, extra periods)
         for f in self.faults:
             self._add(f)
 
@@ -136,10 +143,17 @@ class FaultPlan:
         elif f.kind == "restart-plant":
             self.plant_down.update(range(k0, k0 + n))
             self.plant_starts.add(k0 + n)
+        elif f.kind == "delay-command":
+            self._command_delay.append((k0, n))
 
     def ground_delivery(self, k: int) -> list[int]:
         """The periods at which ground sample k reaches the controller (empty: lost)."""
         return self._delivery.get(k, [k])
+
+    def command_delay(self, k: int) -> int:
+        """Extra periods a command computed in period k takes to reach the plant (0: none;
+        overlapping ``delay-command`` faults add)."""
+        return sum(n for k0, n in self._command_delay if k >= k0)
 
     def frozen_source(self, k: int) -> int:
         """The sample whose accelerometer value sample k carries (k: not frozen)."""

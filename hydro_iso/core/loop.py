@@ -130,6 +130,8 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
     g_in: dict[int, list[tuple[int, float]]] = {}  # delivery period -> ground samples
     held_g: list[tuple[int, float]] = []  # queued while the controller is stopped
     held_f: list[tuple[int, float]] = []
+    # delay-command: period -> commands (current, arrival, answered stamp) reaching the plant
+    in_flight: dict[int, list[tuple[float, int, int]]] = {}
     g_next = GroundSample(gxl[0], gvl[0], gal[0])
     if not plan.faults and ctl is not None:  # the fault-free loop: the same calls, fewer checks
         for k in range(n):
@@ -162,7 +164,8 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
         plant_up = k not in plan.plant_down
         # the hold latches what arrived before this sample; commands arrive mid-period
         applied_a = hold.latch(stamp) if plant_up else 0.0
-        arrival_ns = stamp + period_ns // 2
+        delay = plan.command_delay(k)
+        arrival_ns = stamp + period_ns // 2 + delay * period_ns
         out = plant.output(state)
         measured.append(accel.update(g_now.a_m_s2))
         value = measured[plan.frozen_source(k)]
@@ -189,7 +192,8 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
                 ctl.ground(*ground_now[0])
                 answer = ctl.feedback(*feedback_now[0], stamp, macc.pop(feedback_now[0][0], None))
                 if answer is not None:
-                    hold.command(answer, arrival_ns, feedback_now[0][0])
+                    in_flight.setdefault(k + delay, []).append(
+                        (answer, arrival_ns, feedback_now[0][0]))
             else:  # in stamp order, a ground sample before the feedback of its stamp
                 msgs = sorted([(s, 0, v) for s, v in ground_now]
                               + [(s, 1, v) for s, v in feedback_now])
@@ -199,9 +203,12 @@ def simulate(ground: GroundMotion, duration_s: float, rate_hz: float, plant_para
                     else:
                         answer = ctl.feedback(s, v, stamp, macc.pop(s, None))
                         if answer is not None:
-                            hold.command(answer, arrival_ns, s)
+                            in_flight.setdefault(k + delay, []).append((answer, arrival_ns, s))
             ctl.check(stamp)
             ctl.drain_events()
+        # what reaches the plant in this period (latched at the next sample instant)
+        for answer, arrival, answers in in_flight.pop(k, []):
+            hold.command(answer, arrival, answers)
         if ctl is None:
             append((0.0, 0.0, 0.0, applied_a, out.stroke_m, out.x_machine_m, out.v_machine_m_s,
                     out.pressure_a_pa, out.pressure_b_pa, out.force_n, out.at_end_stop, False))

@@ -4,11 +4,20 @@ Everything is evaluated on the same discrete models the simulation runs: the exa
 linear plant (current zero-order held, ground Hermite-interpolated), the Tustin command generator,
 the PID polynomials of :func:`hydro_iso.core.control.controller_tf` and one sample of delay.
 For a ground motion x_g = e^{j w t}, the machine motion at the sample instants is T(w) x_g.
+
+Two realtime effects can be added (keyword arguments of :func:`loop_response`,
+:func:`closed_loop_poles` and :func:`report`): ``extra_delay_samples`` whole samples of command
+delay beyond the one of computation (z^-N on the whole command path: the plant applies the
+command answering sample k - 1 - N over [t_k, t_k+1], as when a realtime command misses the next
+sample instant; ``simulate --fault delay-command@T:N`` is the same in the time domain), and
+``machine_sensor``, the machine accelerometer's model (gain error and second-order bandwidth,
+:class:`~hydro_iso.core.control.Accelerometer`; default ideal) in the active damping's path.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -16,7 +25,13 @@ import numpy as np
 import scipy.signal
 
 from hydro_iso.core.arrays import ComplexArray, FloatArray
-from hydro_iso.core.control import Accelerometer, CommandGenerator, controller_tf, eval_poly
+from hydro_iso.core.control import (
+    Accelerometer,
+    CommandGenerator,
+    Poly,
+    controller_tf,
+    eval_poly,
+)
 from hydro_iso.core.damping import damping_tf
 from hydro_iso.core.damping import enabled as damping_enabled
 from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams
@@ -114,18 +129,49 @@ def sensor_chain(prm: PlantParams, sensor: SensorParams, rate_hz: float,
     return out
 
 
+def delayed(b: Poly, samples: int) -> Poly:
+    """z^-``samples`` times the z^-1 polynomial ``b``."""
+    if samples < 0:
+        raise ValueError(f"delay {samples} samples: must be >= 0")
+    out: Poly = np.concatenate([np.zeros(samples), np.asarray(b, dtype=float)])
+    return out
+
+
+def machine_sensor_tf(sensor: SensorParams | None, dt_s: float) -> tuple[Poly, Poly]:
+    """The machine accelerometer's response (sensitivity times its bandwidth filter) as z^-1
+    polynomials, as :class:`~hydro_iso.core.control.Accelerometer` applies it (noise aside);
+    ``None``: ideal (1)."""
+    if sensor is None:
+        return np.array([1.0]), np.array([1.0])
+    b, a = Accelerometer(sensor, dt_s).filter.polys()
+    return sensor.accel_sensitivity * b, a
+
+
+def measured_damping_tf(ctrl: ControllerParams, dt_s: float,
+                        machine_sensor: SensorParams | None = None) -> tuple[Poly, Poly]:
+    """The damping from the machine's true acceleration to the volts subtracted: the
+    accelerometer's response, then D(z) H(z) (:func:`~hydro_iso.core.damping.damping_tf`)."""
+    db, da = damping_tf(ctrl, dt_s)
+    sb, sa = machine_sensor_tf(machine_sensor, dt_s)
+    return np.convolve(db, sb), np.convolve(da, sa)
+
+
 def loop_from_plant(prm: PlantParams, pr: PlantResponse, ctrl: ControllerParams,
-                    uc: ComplexArray) -> tuple[ComplexArray, ComplexArray]:
+                    uc: ComplexArray, extra_delay_samples: int = 0,
+                    machine_sensor: SensorParams | None = None
+                    ) -> tuple[ComplexArray, ComplexArray]:
     """(transmissibility, loop gain L) of ``ctrl`` on a precomputed plant response; ``uc`` is
-    :func:`sensor_chain` on the same grid."""
+    :func:`sensor_chain` on the same grid; ``extra_delay_samples`` and ``machine_sensor`` as in
+    the module docstring."""
     dt = 1.0 / pr.rate_hz
     zinv = np.exp(-2j * math.pi * pr.freq_hz * dt)
     (eb, ea), (fb, fa) = controller_tf(ctrl, dt)
     ce = eval_poly(eb, zinv) / eval_poly(ea, zinv)
     cff = eval_poly(fb, zinv) / eval_poly(fa, zinv)
-    db, da = damping_tf(ctrl, dt)
+    db, da = measured_damping_tf(ctrl, dt, machine_sensor)
     dmp = eval_poly(db, zinv) / eval_poly(da, zinv)  # u_v -= D a_machine (0 when off)
-    drv = prm.valve_driver_a_per_v * zinv  # one sample of computation delay
+    # one sample of computation delay, and the extra ones
+    drv = prm.valve_driver_a_per_v * zinv ** (1 + extra_delay_samples)
     yi, yg = pr.stroke_per_current_m_per_a, pr.stroke_per_ground
     ai, ag = pr.accel_per_current_m_s2_per_a, pr.accel_per_ground_per_s2
     # loop broken at the valve current (the one input; with damping two measurements)
@@ -135,30 +181,43 @@ def loop_from_plant(prm: PlantParams, pr: PlantResponse, ctrl: ControllerParams,
 
 
 def loop_response(prm: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams,
-                  rate_hz: float, freq_hz: FloatArray) -> LoopResponse:
+                  rate_hz: float, freq_hz: FloatArray, *, extra_delay_samples: int = 0,
+                  machine_sensor: SensorParams | None = None) -> LoopResponse:
     f = np.asarray(freq_hz, dtype=float)
     pr = plant_response(prm, rate_hz, f)
     passive = pr.stroke_per_ground + 1.0
     if ctrl is None:
         return LoopResponse(f, passive, passive, np.zeros_like(passive))
-    t, loop = loop_from_plant(prm, pr, ctrl, sensor_chain(prm, sensor, rate_hz, f))
+    t, loop = loop_from_plant(prm, pr, ctrl, sensor_chain(prm, sensor, rate_hz, f),
+                              extra_delay_samples, machine_sensor)
     return LoopResponse(f, t, passive, loop)
 
 
-def closed_loop_poles(prm: PlantParams, ctrl: ControllerParams, rate_hz: float) -> np.ndarray:
-    """Discrete closed-loop poles z of plant + delay + feedback controller (ground = 0)."""
+def closed_loop_poles(prm: PlantParams, ctrl: ControllerParams, rate_hz: float, *,
+                      extra_delay_samples: int = 0,
+                      machine_sensor: SensorParams | None = None) -> np.ndarray:
+    """Discrete closed-loop poles z of plant + delay + feedback controller (ground = 0); the
+    extra delay is z^-N on both feedback paths (N more poles at z = 0 per path), the machine
+    sensor's filter is in the damping's."""
     dt = 1.0 / rate_hz
     phi, g_hold, _ = LinearPlant(prm, dt).matrices
     (eb, ea), _ = controller_tf(ctrl, dt)
-    damping = (accel_row(prm), *damping_tf(ctrl, dt)) if damping_enabled(ctrl) else None
+    damping = None
+    if damping_enabled(ctrl):
+        db, da = measured_damping_tf(ctrl, dt, machine_sensor)
+        damping = (accel_row(prm), delayed(db, extra_delay_samples), da)
     return poles_from_matrices(phi, g_hold, prm.transducer_v_per_m, prm.valve_driver_a_per_v,
-                               eb, ea, damping)
+                               delayed(eb, extra_delay_samples), ea, damping)
 
 
 def _ss(b: FloatArray, a: FloatArray) -> tuple[FloatArray, ...]:
     m = max(len(b), len(a))
-    out: tuple[FloatArray, ...] = scipy.signal.tf2ss(np.pad(b, (0, m - len(b))),
-                                                     np.pad(a, (0, m - len(a))))
+    with warnings.catch_warnings():
+        # a delayed numerator (:func:`delayed`) leads with exact zeros, which scipy strips
+        # with a BadCoefficients warning: exact here, nothing is lost
+        warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
+        out: tuple[FloatArray, ...] = scipy.signal.tf2ss(np.pad(b, (0, m - len(b))),
+                                                         np.pad(a, (0, m - len(a))))
     return out
 
 
@@ -267,9 +326,12 @@ def frequency_grid(rate_hz: float, f_lo: float = 0.1, f_hi: float = 500.0,
 
 
 def report(prm: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams,
-           rate_hz: float, freq_hz: FloatArray | None = None) -> TransmissibilityReport:
+           rate_hz: float, freq_hz: FloatArray | None = None, *, extra_delay_samples: int = 0,
+           machine_sensor: SensorParams | None = None) -> TransmissibilityReport:
     f = frequency_grid(rate_hz) if freq_hz is None else freq_hz
-    resp = loop_response(prm, ctrl, sensor, rate_hz, f)
+    realtime: dict[str, Any] = {"extra_delay_samples": extra_delay_samples,
+                                "machine_sensor": machine_sensor}
+    resp = loop_response(prm, ctrl, sensor, rate_hz, f, **realtime)
     mag = np.abs(resp.transmissibility)
     k = int(np.argmax(mag))
     below = mag < 1.0
@@ -283,14 +345,14 @@ def report(prm: PlantParams, ctrl: ControllerParams | None, sensor: SensorParams
         band, band_lo = float(f[hi]), float(f[lo])
     else:
         band, band_lo = 0.0, 0.0
-    at = loop_response(prm, ctrl, sensor, rate_hz, np.array([5.0, 20.0, 30.0]))
+    at = loop_response(prm, ctrl, sensor, rate_hz, np.array([5.0, 20.0, 30.0]), **realtime)
     iso = {f"{fx:g}": float(100.0 * (1.0 - abs(t))) for fx, t in
            zip((5.0, 20.0, 30.0), at.transmissibility, strict=True)}
     if ctrl is None:
         poles_z = np.linalg.eigvals(LinearPlant(prm, 1.0 / rate_hz).matrices[0])
         mg = Margins(math.inf, math.inf, math.nan, math.nan)
     else:
-        poles_z = closed_loop_poles(prm, ctrl, rate_hz)
+        poles_z = closed_loop_poles(prm, ctrl, rate_hz, **realtime)
         mg = margins(resp.loop_gain, f)
     stable = bool(np.all(np.abs(poles_z) < 1.0 - 1e-12))
     if not stable:
