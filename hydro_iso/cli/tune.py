@@ -19,7 +19,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "default: config/hydro_iso.yaml)")
     parser.add_argument("--uncertainty", default="", metavar="SPEC",
                         help="factor ranges NAME=LO:HI,... over K_ce, K_Q, K_L, M (default "
-                             "K_ce=0.5:1.5,K_Q=0.8:1.2,K_L=0.8:1.2,M=0.9:1.1; unnamed keep it)")
+                             "K_ce=0.5:1.5,K_Q=0.8:1.2,K_L=0.8:1.2,M=0.9:1.1; unnamed keep it) "
+                             "and the realtime loop's, absolute in the unit of the name: "
+                             "delay_samples=LO:HI extra whole samples of command delay (every "
+                             "integer a level; default 0:0), machine_accel_hz=LO:HI the machine "
+                             "accelerometer's bandwidth (levels LO and HI, inf = ideal; "
+                             "default: the plant file's machine_accel_bandwidth_hz)")
     parser.add_argument("--rate", type=float, default=None, metavar="HZ",
                         help="control rate [Hz] (default: the start controller's)")
     parser.add_argument("--controller", default="tuned",
@@ -58,6 +63,15 @@ def controller_yaml(ctrl: Any, header: list[str]) -> str:
     return "".join(f"# {line}\n" for line in header) + text
 
 
+def set_text(name: str, lo: float, hi: float) -> str:
+    """One entry of the uncertainty set as the header states it."""
+    if name == "delay_samples":
+        return f"extra delay {lo:g}-{hi:g} samples"
+    if name == "machine_accel_hz":
+        return f"machine accelerometer {lo:g} and {hi:g} Hz"
+    return f"{name} x[{lo:g}, {hi:g}]"
+
+
 def run(args: argparse.Namespace) -> int:
     from hydro_iso.config import load_controller, load_settings
     from hydro_iso.core.tune import DampingTargets, TuneError, parse_uncertainty, tune
@@ -84,13 +98,14 @@ def run(args: argparse.Namespace) -> int:
                    target_pct=targets, uncertainty=parse_uncertainty(args.uncertainty),
                    min_return_difference=args.min_return_difference,
                    n_interior=args.interior, seed=args.seed,
-                   damping=damping if args.active_damping else None)
+                   damping=damping if args.active_damping else None,
+                   machine_sensor=s.machine.sensor())
     except (TuneError, *USER_ERRORS) as err:
         return fail("tune", err)
     d = res.design
     out: dict[str, Any] = res.to_json()
     if args.out is not None:
-        unc = ", ".join(f"{k} x[{lo:g}, {hi:g}]" for k, (lo, hi) in res.uncertainty.items())
+        unc = ", ".join(set_text(k, lo, hi) for k, (lo, hi) in res.uncertainty.items())
         header = [
             "Designed by `hydro-iso tune` (worst case over an uncertainty set, linear plant).",
             f"Set: {unc}; {res.design_points} design points at {rate:g} Hz; "
@@ -105,6 +120,14 @@ def run(args: argparse.Namespace) -> int:
             + ("; active damping needs /machine/imu." if d.ctrl.damping_gain_v_per_m_s2 else "."),
             f"Verdict: {res.verdict}.",
         ]
+        if res.tradeoff:
+            header.append("Trade-off, required min|1+L| -> worst peak |T|, amplification, "
+                          "isolation " + "/".join(f"{k}" for k in res.targets_pct) + " Hz: "
+                          + "; ".join(
+                              f"{t['min_return_difference']:g} -> {t['worst_peak']:.2f}, "
+                              f"{t['worst_amplification']:.2f}, "
+                              + "/".join(f"{v:.1f}" for v in t["worst_iso_pct"].values())
+                              + " %" for t in res.tradeoff) + ".")
         try:
             args.out.parent.mkdir(parents=True, exist_ok=True)
             args.out.write_text(controller_yaml(d.ctrl, header))

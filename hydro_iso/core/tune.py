@@ -34,8 +34,22 @@ from hydro_iso.core.arrays import ComplexArray, FloatArray
 from hydro_iso.core.control import controller_tf, eval_poly
 from hydro_iso.core.damping import damping_tf
 from hydro_iso.core.damping import enabled as damping_enabled
-from hydro_iso.core.lti import accel_row, plant_response, poles_from_matrices, sensor_chain
-from hydro_iso.core.params import ControllerParams, PlantParams, SensorParams, with_changes
+from hydro_iso.core.lti import (
+    accel_row,
+    delayed,
+    machine_sensor_tf,
+    measured_damping_tf,
+    plant_response,
+    poles_from_matrices,
+    sensor_chain,
+)
+from hydro_iso.core.params import (
+    ControllerParams,
+    MachineAccelParams,
+    PlantParams,
+    SensorParams,
+    with_changes,
+)
 from hydro_iso.core.plant import LinearPlant
 
 #: uncertain parameter -> PlantParams field
@@ -47,6 +61,20 @@ UNCERTAIN: dict[str, str] = {
 }
 DEFAULT_SET: dict[str, tuple[float, float]] = {
     "K_ce": (0.5, 1.5), "K_Q": (0.8, 1.2), "K_L": (0.8, 1.2), "M": (0.9, 1.1)}
+#: the realtime loop's own uncertainty, in the same ``NAME=LO:HI`` grammar but absolute values
+#: in the unit the name ends with (not factors): extra whole samples of command delay beyond
+#: the one of computation (every integer from LO to HI is a level; a realtime command that
+#: misses the next sample instant adds one), and the machine accelerometer's second-order
+#: bandwidth (levels LO and HI; ``inf`` = ideal).  Absent: no extra delay, the configured
+#: machine accelerometer (``machine_accel_*``, ideal by default).  Every plant point of the set
+#: is taken at every level (the worst case is not at one corner of these: delay and sensor lag
+#: cost phase, but a design may trade them against the peak of the undelayed loop)
+REALTIME: dict[str, str] = {
+    "delay_samples": "extra whole samples of command delay",
+    "machine_accel_hz": "machine accelerometer bandwidth [Hz] (inf = ideal)",
+}
+#: at most this many extra samples of delay in the set
+MAX_EXTRA_DELAY = 4
 
 
 class TuneError(ValueError):
@@ -54,7 +82,8 @@ class TuneError(ValueError):
 
 
 def parse_uncertainty(text: str) -> dict[str, tuple[float, float]]:
-    """``"K_ce=0.5:1.5,K_Q=0.8:1.2"`` -> factor ranges; unnamed parameters keep the default."""
+    """``"K_ce=0.5:1.5,K_Q=0.8:1.2,delay_samples=0:1"`` -> ranges; unnamed plant parameters
+    keep the default, unnamed :data:`REALTIME` entries stay out (their default)."""
     out = dict(DEFAULT_SET)
     for item in filter(None, (t.strip() for t in text.split(","))):
         name, sep, rng = item.partition("=")
@@ -62,35 +91,73 @@ def parse_uncertainty(text: str) -> dict[str, tuple[float, float]]:
         if not sep or not sep2:
             raise TuneError(f"uncertainty {item!r}: expected NAME=LO:HI (factors), e.g. "
                             "K_ce=0.5:1.5")
-        if name not in UNCERTAIN:
-            raise TuneError(f"uncertainty {name!r}: unknown; known: {', '.join(UNCERTAIN)}")
+        if name not in UNCERTAIN and name not in REALTIME:
+            raise TuneError(f"uncertainty {name!r}: unknown; known: "
+                            f"{', '.join([*UNCERTAIN, *REALTIME])}")
         try:
             lo, hi = float(lo_s), float(hi_s)
         except ValueError as err:
             raise TuneError(f"uncertainty {item!r}: factors must be numbers") from err
-        if not (0.0 < lo <= 1.0 <= hi < 100.0):
+        if name == "delay_samples":
+            if not (lo == int(lo) and hi == int(hi) and 0 <= lo <= hi <= MAX_EXTRA_DELAY):
+                raise TuneError(f"uncertainty {item!r}: need whole samples 0 <= LO <= HI <= "
+                                f"{MAX_EXTRA_DELAY}")
+        elif name == "machine_accel_hz":
+            if not (0.0 < lo <= hi and math.isfinite(lo)):
+                raise TuneError(f"uncertainty {item!r}: need 0 < LO <= HI bandwidths [Hz] "
+                                "(HI may be inf: ideal)")
+        elif not (0.0 < lo <= 1.0 <= hi < 100.0):
             raise TuneError(f"uncertainty {item!r}: need 0 < LO <= 1 <= HI < 100 (factors of "
                             "the nominal value)")
         out[name] = (lo, hi)
     return out
 
 
+def realtime_levels(ranges: Mapping[str, tuple[float, float]]) -> list[dict[str, float]]:
+    """The :data:`REALTIME` levels of ``ranges`` (all combinations; the first is the nominal:
+    least delay, widest accelerometer); ``[{}]`` when the set has none."""
+    names = [n for n in REALTIME if n in ranges]
+    levels: list[list[float]] = []
+    for n in names:
+        lo, hi = ranges[n]
+        levels.append([float(d) for d in range(int(lo), int(hi) + 1)] if n == "delay_samples"
+                      else sorted({lo, hi}, reverse=True))
+    return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*levels)]
+
+
 def design_points(nominal: PlantParams, ranges: Mapping[str, tuple[float, float]],
-                  n_interior: int, seed: int) -> list[dict[str, float]]:
-    """Factor dicts: the 3^n grid corners (nominal first), then ``n_interior`` uniform samples."""
-    names = list(ranges)
+                  n_interior: int, seed: int, corners: bool = True) -> list[dict[str, float]]:
+    """Factor dicts: the 3^n grid corners of the plant factors (nominal first; left out when
+    ``corners`` is False), then ``n_interior`` uniform samples; each at every
+    :func:`realtime_levels` level (the nominal level first)."""
+    names = [n for n in ranges if n not in REALTIME]
     levels = [sorted({ranges[n][0], 1.0, ranges[n][1]}) for n in names]
-    pts = [dict(zip(names, combo, strict=True)) for combo in itertools.product(*levels)]
+    pts = ([dict(zip(names, combo, strict=True)) for combo in itertools.product(*levels)]
+           if corners else [])
     pts.sort(key=lambda d: any(v != 1.0 for v in d.values()))  # nominal first
     rng = np.random.default_rng(seed)
     for _ in range(n_interior):
         pts.append({n: float(rng.uniform(*ranges[n])) for n in names})
-    return pts
+    return [{**p, **lv} for lv in realtime_levels(ranges) for p in pts]
 
 
 def perturbed(nominal: PlantParams, factors: Mapping[str, float]) -> PlantParams:
+    """The plant at ``factors`` (their :data:`REALTIME` entries are not the plant's)."""
     return with_changes(nominal, **{UNCERTAIN[k]: getattr(nominal, UNCERTAIN[k]) * v
-                                    for k, v in factors.items()})
+                                    for k, v in factors.items() if k in UNCERTAIN})
+
+
+def point_sensor(machine_sensor: SensorParams, factors: Mapping[str, float]) -> SensorParams:
+    """The machine accelerometer at a design point (its bandwidth if the point sets one)."""
+    bw = factors.get("machine_accel_hz")
+    if bw is None:
+        return machine_sensor
+    return with_changes(machine_sensor, accel_bandwidth_hz=0.0 if math.isinf(bw) else bw)
+
+
+def point_delay(factors: Mapping[str, float]) -> int:
+    """The extra samples of command delay at a design point."""
+    return int(factors.get("delay_samples", 0.0))
 
 
 @dataclass(frozen=True)
@@ -117,27 +184,49 @@ class PlantSet:
     uc: ComplexArray  # (F,) command per ground
     passive: FloatArray  # (P, F) |T| of the passive mount
     accel_rows: FloatArray  # (P, n) machine acceleration on the plant state
+    # the realtime levels: the machine accelerometer's response is in ai, ag, ai_t, ag_t (what
+    # the damping measures), the extra delay in these factors on the command path
+    delay_grid: ComplexArray  # (P, F) z^-N, N the point's extra samples of delay
+    delay_t: ComplexArray  # (P, K)
+    machine_sensors: list[SensorParams]  # per point
+    groups: list[tuple[int, SensorParams, list[int]]]  # (delay, sensor, point indices)
 
     @staticmethod
     def build(nominal: PlantParams, sensor: SensorParams, factors: list[dict[str, float]],
-              rate_hz: float, target_hz: Sequence[float], n_grid: int = 300) -> PlantSet:
+              rate_hz: float, target_hz: Sequence[float], n_grid: int = 300,
+              machine_sensor: SensorParams | None = None) -> PlantSet:
+        """``machine_sensor``: the machine accelerometer (default: the plant node's default,
+        ideal); a point's ``machine_accel_hz`` replaces its bandwidth."""
         # (with the amplification band's edges: the ratio to the passive mount is steepest there)
         grid = np.union1d(np.geomspace(0.5, 0.49 * rate_hz, n_grid), AMPLIFICATION_BAND_HZ)
         tf = np.asarray(target_hz, dtype=float)
-        yi, ygt, yit, phis, gs, yg, ai, ag, ait, agt, rows = ([] for _ in range(11))
-        for fac in factors:
+        dt = 1.0 / rate_hz
+        zg, zt = np.exp(-2j * math.pi * grid * dt), np.exp(-2j * math.pi * tf * dt)
+        msensor = machine_sensor or MachineAccelParams().sensor()
+        yi, ygt, yit, phis, gs, yg, ai, ag, ait, agt, rows, dg, dtt = ([] for _ in range(13))
+        sensors: list[SensorParams] = []
+        groups: dict[tuple[int, SensorParams], list[int]] = {}
+        for i, fac in enumerate(factors):
             prm = perturbed(nominal, fac)
+            ms, delay = point_sensor(msensor, fac), point_delay(fac)
+            sensors.append(ms)
+            groups.setdefault((delay, ms), []).append(i)
+            sb, sa = machine_sensor_tf(ms, dt)
+            m_grid = eval_poly(sb, zg) / eval_poly(sa, zg)
+            m_t = eval_poly(sb, zt) / eval_poly(sa, zt)
+            dg.append(zg ** delay)
+            dtt.append(zt ** delay)
             pg = plant_response(prm, rate_hz, grid)
             yi.append(pg.stroke_per_current_m_per_a)
             yg.append(pg.stroke_per_ground)
-            ai.append(pg.accel_per_current_m_s2_per_a)
-            ag.append(pg.accel_per_ground_per_s2)
+            ai.append(m_grid * pg.accel_per_current_m_s2_per_a)
+            ag.append(m_grid * pg.accel_per_ground_per_s2)
             pt = plant_response(prm, rate_hz, tf)
             ygt.append(pt.stroke_per_ground)
             yit.append(pt.stroke_per_current_m_per_a)
-            ait.append(pt.accel_per_current_m_s2_per_a)
-            agt.append(pt.accel_per_ground_per_s2)
-            phi, g, _ = LinearPlant(prm, 1.0 / rate_hz).matrices
+            ait.append(m_t * pt.accel_per_current_m_s2_per_a)
+            agt.append(m_t * pt.accel_per_ground_per_s2)
+            phi, g, _ = LinearPlant(prm, dt).matrices
             phis.append(phi)
             gs.append(g)
             rows.append(accel_row(prm))
@@ -146,7 +235,8 @@ class PlantSet:
                         np.array(yit), sensor_chain(nominal, sensor, rate_hz, tf),
                         np.array(phis), np.array(gs), yg_a, np.array(ai), np.array(ag),
                         np.array(ait), np.array(agt), sensor_chain(nominal, sensor, rate_hz, grid),
-                        np.abs(yg_a + 1.0), np.array(rows))
+                        np.abs(yg_a + 1.0), np.array(rows), np.array(dg), np.array(dtt),
+                        sensors, [(d, ms, idx) for (d, ms), idx in groups.items()])
 
 
 @dataclass(frozen=True)
@@ -159,6 +249,9 @@ class SetFigures:
     peak: FloatArray | None = None  # (P,) max |T| over the grid
     amplification: FloatArray | None = None  # (P,) max |T| / |T passive| over the band
     effort: FloatArray | None = None  # (P,) max |valve current / ground motion| [A/m], grid
+    #: (P,) max over the target frequencies of |damping's loop gain| / |the PI's|: how far the
+    #: damping acts in the isolation band (0 without damping)
+    damping_share: FloatArray | None = None
 
     @property
     def all_stable(self) -> bool:
@@ -190,17 +283,23 @@ def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True,
     prm = ps.nominal
     ktp, drv = prm.transducer_v_per_m, prm.valve_driver_a_per_v
 
-    def parts(f: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def parts(f: FloatArray, delay: ComplexArray
+              ) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
+        """(P, F): the error path, the feedforward and the damping, each with the one sample
+        of computation delay and the point's extra ones (the damping on the measured
+        acceleration: the accelerometer's response is in the plant set's ai, ag)."""
         zinv = np.exp(-2j * math.pi * f * dt)
         ce = eval_poly(eb, zinv) / eval_poly(ea, zinv)
         cff = eval_poly(fb, zinv) / eval_poly(fa, zinv)
         dmp = eval_poly(db, zinv) / eval_poly(da, zinv)
-        return drv * zinv * ce, drv * zinv * cff, drv * zinv * dmp
+        d = drv * zinv[None, :] * delay
+        return d * ce[None, :], d * cff[None, :], d * dmp[None, :]
 
     def transmissibility(yg: ComplexArray, yi: ComplexArray, ag: ComplexArray,
-                         ai: ComplexArray, uc: ComplexArray, f: FloatArray
+                         ai: ComplexArray, uc: ComplexArray, f: FloatArray,
+                         delay: ComplexArray
                          ) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
-        dce, dff, ddm = (x[None, :] for x in parts(f))
+        dce, dff, ddm = parts(f, delay)
         loop = dce * ktp * yi + ddm * ai
         current = ((dce + dff) * uc[None, :] - dce * ktp * yg - ddm * ag) / (1.0 + loop)
         return yg + yi * current + 1.0, loop, current
@@ -208,7 +307,8 @@ def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True,
     damped = damping_enabled(ctrl)
     peak = amp = effort = None
     if grid_t:
-        t_grid, loop, cur = transmissibility(ps.yg, ps.yi, ps.ag, ps.ai, ps.uc, ps.grid_hz)
+        t_grid, loop, cur = transmissibility(ps.yg, ps.yi, ps.ag, ps.ai, ps.uc, ps.grid_hz,
+                                             ps.delay_grid)
         effort = np.abs(cur).max(axis=1)
         mag = np.abs(t_grid)
         peak = mag.max(axis=1)
@@ -216,19 +316,32 @@ def evaluate(ctrl: ControllerParams, ps: PlantSet, poles: bool = True,
         band = (ps.grid_hz >= lo) & (ps.grid_hz <= hi)
         amp = (mag[:, band] / ps.passive[:, band]).max(axis=1)
     else:
-        dce, _, ddm = parts(ps.grid_hz)
-        loop = ps.yi * (dce * ktp)[None, :]
+        dce, _, ddm = parts(ps.grid_hz, ps.delay_grid)
+        loop = ps.yi * (dce * ktp)
         if damped:
-            loop = loop + ps.ai * ddm[None, :]
+            loop = loop + ps.ai * ddm
     rd = np.abs(1.0 + loop).min(axis=1)
-    y, _, _ = transmissibility(ps.yg_t, ps.yi_t, ps.ag_t, ps.ai_t, ps.uc_t, ps.target_hz)
+    y, _, _ = transmissibility(ps.yg_t, ps.yi_t, ps.ag_t, ps.ai_t, ps.uc_t, ps.target_hz,
+                               ps.delay_t)
+    share = np.zeros(len(ps.factors))
+    if damped:  # (the delay is common to both paths: it cancels)
+        ce_t, _, dm_t = parts(ps.target_hz, np.ones_like(ps.delay_t))
+        share = (np.abs(dm_t * ps.ai_t) / np.maximum(np.abs(ce_t * ktp * ps.yi_t), 1e-300)
+                 ).max(axis=1)
     if poles:
-        z = poles_from_matrices(ps.phi, ps.g_hold, ktp, drv, eb, ea,
-                                (ps.accel_rows, db, da) if damped else None)
-        stable = (np.abs(z).max(axis=1) < 1.0 - 1e-9).tolist()
+        stable = [True] * len(ps.factors)
+        for delay, ms, idx in ps.groups:  # the extra delay and the sensor in the polynomials
+            dmp = None
+            if damped:
+                mb, ma = measured_damping_tf(ctrl, dt, ms)
+                dmp = (ps.accel_rows[idx], delayed(mb, delay), ma)
+            z = poles_from_matrices(ps.phi[idx], ps.g_hold[idx], ktp, drv, delayed(eb, delay),
+                                    ea, dmp)
+            for i, ok in zip(idx, np.abs(z).max(axis=1) < 1.0 - 1e-9, strict=True):
+                stable[i] = bool(ok)
     else:
         stable = [True] * len(ps.factors)
-    return SetFigures(stable, rd.tolist(), np.abs(y), peak, amp, effort)
+    return SetFigures(stable, rd.tolist(), np.abs(y), peak, amp, effort, share)
 
 
 # design variables: (name, lower, upper, log-scaled)
@@ -273,6 +386,13 @@ class DampingTargets:
     nominal_slack_pct: float = 3.0
     #: filled in by :func:`tune`: the nominal isolation to keep [%] per target frequency
     nominal_pct: tuple[float, ...] = ()
+    #: the damping stays out of the isolation band: at every target frequency and design point
+    #: its loop gain |D H A_i| is at most this fraction of the PI's |C_e K_tp Y_i|.  Without
+    #: it, with extra delay in the set, the search cancelled the PI at 20 Hz with a resonant
+    #: section (poles at 21 Hz, zeta 0.05, gain at its bound: share 0.74 at 20 Hz): the linear
+    #: figures held, case 2 on the nonlinear plant fell from 60.8 to 37.6 % (the presets
+    #: before it: 0.005 at 1 kHz, 0.001 at 2 kHz)
+    max_share: float = 0.05
 
 
 def _variables(damp: DampingTargets | None) -> Variables:
@@ -320,6 +440,7 @@ class Design:
     worst_amplification: float = math.nan  # max |T| / |T passive| over the band and the set
     damping_met: bool = True  # the damping targets (if any) are met at every design point
     worst_current_a_per_m: float = math.nan  # max |valve current / ground| over grid and set
+    worst_damping_share: float = 0.0  # SetFigures.damping_share, max over the set
 
 
 def _cost(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray, rd_min: float,
@@ -351,7 +472,10 @@ def _cost(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray, rd_min: flo
         cost += (math.log(max(peak / damp.peak, 1.0)) + math.log(max(amp / damp.amplification,
                                                                       1.0))
                  + 0.01 * math.log(peak))
-        assert figs.effort is not None  # a bound like the isolation's
+        assert figs.effort is not None and figs.damping_share is not None
+        cost += ISOLATION_WEIGHT * math.log(max(float(figs.damping_share.max())
+                                                / damp.max_share, 1.0))
+        # a bound like the isolation's
         cost += ISOLATION_WEIGHT * math.log(max(float(figs.effort.max())
                                                 / damp.max_current_a_per_m, 1.0))
     return cost
@@ -448,16 +572,18 @@ def _minimax(x0: FloatArray, ps: PlantSet, base: ControllerParams, variables: Va
             except ValueError:  # outside the schema (the bounds are inside it: rounding)
                 n_p = len(ps.factors)
                 return (np.full(2 * n_p, 1e3),
-                        np.full(2 * n_p + len(allowed) + len(nominal), -1e3))
+                        np.full(3 * n_p + len(allowed) + len(nominal), -1e3))
             fg = evaluate(ctrl, ps, poles=False, grid_t=True)
             assert fg.peak is not None and fg.amplification is not None
             goals = np.concatenate([np.log(fg.peak / damp.peak),
                                     np.log(fg.amplification / damp.amplification)])
             t = fg.abs_t
-            assert fg.effort is not None
+            assert fg.effort is not None and fg.damping_share is not None
             cons = np.concatenate([np.asarray(fg.min_return_difference) - rd_min
                                    - 1.05 * RD_SLACK,
                                    math.log(damp.max_current_a_per_m) - np.log(fg.effort) - 1e-4,
+                                   math.log(damp.max_share)
+                                   - np.log(np.maximum(fg.damping_share, 1e-12)) - 1e-4,
                                    np.log(allowed) - np.log(t.max(axis=0)) - 1e-4,
                                    nominal - np.log(t[0])[: len(nominal)] - 1e-4])
             memo[key] = goals, 10.0 * cons
@@ -485,15 +611,16 @@ def summarize_design(ctrl: ControllerParams, ps: PlantSet, allowed: FloatArray,
     worst = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.worst_abs_t, strict=True)}
     nom = {k: float(100.0 * (1.0 - t)) for k, t in zip(keys, figs.abs_t[0], strict=True)}
     peak, amp = float(figs.peak.max()), float(figs.amplification.max())
-    assert figs.effort is not None
-    effort = float(figs.effort.max())
+    assert figs.effort is not None and figs.damping_share is not None
+    effort, share = float(figs.effort.max()), float(figs.damping_share.max())
     met = damp is None or (peak <= damp.peak + 1e-9 and amp <= damp.amplification + 1e-9
                            and effort <= damp.max_current_a_per_m * (1.0 + 1e-6)
+                           and share <= damp.max_share * (1.0 + 1e-6)
                            and all(nom[k] >= p - 1e-9
                                    for k, p in zip(keys, damp.nominal_pct, strict=False)))
     return Design(ctrl, rd_min, figs.all_stable and figs.worst_rd >= rd_min - 1e-9,
                   figs.worst_rd, worst, nom, float(np.max(figs.worst_abs_t / allowed)),
-                  peak, float(figs.peak[0]), amp, met, effort)
+                  peak, float(figs.peak[0]), amp, met, effort, share)
 
 
 @dataclass
@@ -526,11 +653,14 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
          min_return_difference: float = 0.5, n_interior: int = 20, n_check: int = 200,
          seed: int = 1, maxiter: int = 30,
          tradeoff_margins: Sequence[float] = (0.3, 0.4, 0.6),
-         damping: DampingTargets | None = None) -> TuneResult:
+         damping: DampingTargets | None = None,
+         machine_sensor: SensorParams | None = None) -> TuneResult:
     """The worst-case design; ``base`` is the starting point (and supplies the fixed fields:
     derivative gain and filter, output limit).  ``damping``: design the active damping too
-    (:mod:`hydro_iso.core.damping`) for these targets.  Raises :class:`TuneError` on bad
-    input."""
+    (:mod:`hydro_iso.core.damping`) for these targets.  ``uncertainty`` may hold
+    :data:`REALTIME` entries (extra delay, accelerometer bandwidth); ``machine_sensor`` is the
+    machine accelerometer (default ideal; a set's ``machine_accel_hz`` replaces its
+    bandwidth).  Raises :class:`TuneError` on bad input."""
     t0, c0 = time.monotonic(), time.process_time()
     if len(target_hz) != len(target_pct) or not target_hz:
         raise TuneError("give one isolation target per frequency")
@@ -542,9 +672,14 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
     if not 0.0 < min_return_difference < 1.0:
         raise TuneError(f"min |1+L| = {min_return_difference:g} must be in (0, 1)")
     ranges = dict(uncertainty or DEFAULT_SET)
+    bw = ranges.get("machine_accel_hz")
+    if bw is not None and not all(math.isinf(b) or b < 0.5 * rate_hz for b in bw):
+        raise TuneError(f"machine_accel_hz {bw[0]:g}:{bw[1]:g}: a bandwidth must be below "
+                        f"Nyquist ({0.5 * rate_hz:g} Hz) or inf (ideal)")
     base = with_changes(base, control_rate_hz=rate_hz)
     pts = design_points(nominal, ranges, n_interior, seed)
-    ps = PlantSet.build(nominal, sensor, pts, rate_hz, target_hz)
+    ps = PlantSet.build(nominal, sensor, pts, rate_hz, target_hz,
+                        machine_sensor=machine_sensor)
     allowed = 1.0 - np.asarray(target_pct, dtype=float) / 100.0
     if damping is not None and not (damping.peak > 1.0 and damping.amplification > 0.0
                                     and damping.max_current_a_per_m >= 0.0):
@@ -624,10 +759,9 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
     design = designs[min_return_difference]
     met = design.feasible and design.score <= 1.0 + 1e-9 and design.damping_met
     # check on fresh interior samples (seed + 1): not used by the search
-    n_corners = len(design_points(nominal, ranges, 0, seed))  # 3^n, fewer for fixed factors
-    chk_pts = design_points(nominal, ranges, n_check, seed + 1)[n_corners:]
-    chk = evaluate(design.ctrl, PlantSet.build(nominal, sensor, chk_pts, rate_hz, target_hz),
-                   grid_t=True)
+    chk_pts = design_points(nominal, ranges, n_check, seed + 1, corners=False)
+    chk = evaluate(design.ctrl, PlantSet.build(nominal, sensor, chk_pts, rate_hz, target_hz,
+                                               machine_sensor=machine_sensor), grid_t=True)
     assert chk.peak is not None and chk.amplification is not None
     check = {"samples": len(chk_pts), "all_stable": chk.all_stable, "worst_rd": chk.worst_rd,
              "worst_iso_pct": {k: float(100 * (1 - t))
@@ -662,12 +796,22 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                 short.append(f"worst current per ground motion "
                              f"{1e-3 * design.worst_current_a_per_m:.2f} mA/um (bound "
                              f"{1e-3 * damping.max_current_a_per_m:g})")
+            if design.worst_damping_share > damping.max_share * (1.0 + 1e-6):
+                short.append(f"the damping's loop gain at the isolation frequencies "
+                             f"{design.worst_damping_share:.3f} of the PI's (bound "
+                             f"{damping.max_share:g})")
             short += [f"nominal {k} Hz: {design.nominal_iso_pct[k]:.1f} % < {p:.1f} % (the "
                       f"start controller's - {damping.nominal_slack_pct:g} points)"
                       for k, p in zip(keys, damping.nominal_pct, strict=True)
                       if design.nominal_iso_pct[k] < p - 1e-9]
+        smaller = [d for rd, d in sorted(designs.items()) if rd < min_return_difference]
+        buys = ""
+        if damping is not None and smaller and not design.damping_met:
+            lo = smaller[0]
+            buys = (f" (min|1+L| >= {lo.min_return_difference:g}: worst peak "
+                    f"{lo.worst_peak:.2f}, amplification {lo.worst_amplification:.2f})")
         verdict = (f"margin met, targets NOT all reachable over the set ({'; '.join(short)}); "
-                   "the trade-off shows what a smaller margin would buy")
+                   f"the trade-off shows what a smaller margin would buy{buys}")
     return TuneResult(design, dict(zip(keys, map(float, target_pct), strict=True)), met,
                       ranges, rate_hz, len(pts), check,
                       {"worst_rd": baseline.worst_rd, "worst_iso_pct": baseline.worst_iso_pct,

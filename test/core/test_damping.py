@@ -213,38 +213,45 @@ HEADER = re.compile(r"Peak \|T\|: worst ([\d.]+), nominal ([\d.]+); worst \|T\|/
                     r"in 50-150 Hz ([\d.]+)")
 
 
-@pytest.mark.parametrize(("preset", "rate", "peak_target", "start"), [
-    ("tuned_damped", 1000.0, 6.0, "tuned"), ("tuned_damped_2khz", 2000.0, 5.0, "tuned_2khz")])
+@pytest.mark.parametrize(("preset", "rate", "peak_target", "start", "delays"), [
+    ("tuned_damped", 1000.0, 6.0, "tuned", (0, 1)),
+    ("tuned_damped_2khz", 2000.0, 5.0, "tuned_2khz", (0, 1))])
 def test_damped_presets_meet_the_targets_on_their_set(preset: str, rate: float,
-                                                      peak_target: float, start: str) -> None:
+                                                      peak_target: float, start: str,
+                                                      delays: tuple[int, ...]) -> None:
     """The presets checked with lti's own path (loop_response on report()'s 1500-point grid,
     closed_loop_poles), not tune's: over K_L +-20 %, M +-10 % (the 9 corners and 40 fresh
-    interior points) stable, min|1+L| >= 0.5, worst peak and amplification within the issue's
-    targets (2 % for the finer grid; where the header's verdict says the amplification is
-    missed, its figure), worst-case isolation 90 / 60 %, nominal isolation within 3 points of
-    the start preset's; and their header's figures are these."""
+    interior points) and every extra sample of command delay in ``delays`` (the realtime loop:
+    a command that misses the next sample instant is one) stable, min|1+L| >= 0.5, worst peak
+    and amplification within the issue's targets (2 % for the finer grid; where the header's
+    verdict says one is missed, its figure), worst-case isolation 90 / 60 %, nominal isolation
+    within 3 points of the start preset's; and their header's figures are these."""
     ctrl, base = load_controller(preset), load_controller(start)
     assert ctrl is not None and base is not None and ctrl.control_rate_hz == rate
     text = (PACKAGE_ROOT / "config" / "controllers" / f"{preset}.yaml").read_text()
     m = HEADER.search(text)
     assert m is not None
     head_worst, head_nominal, head_amp = map(float, m.groups())
+    assert f"extra delay {delays[0]}-{delays[-1]} samples" in text.split("# Set:")[1]
     unc = dict(DEFAULT_SET, K_ce=(1.0, 1.0), K_Q=(1.0, 1.0))
     pts = design_points(P, unc, 40, 7)
     f = frequency_grid(rate)
     band = (f >= 50.0) & (f <= 150.0)
     peaks, amps, rds, iso = [], [], [], []
-    for fac in pts:
-        prm = perturbed(P, fac)
-        assert np.max(np.abs(closed_loop_poles(prm, ctrl, rate))) < 1.0, fac
-        r = loop_response(prm, ctrl, S, rate, f)
-        mag = np.abs(r.transmissibility)
-        peaks.append(mag.max())
-        amps.append(np.max(mag[band] / np.abs(r.passive[band])))
-        rds.append(np.min(np.abs(1.0 + r.loop_gain)))
-        at = loop_response(prm, ctrl, S, rate, np.array([5.0, 20.0])).transmissibility
-        iso.append(100.0 * (1.0 - np.abs(at)))
-    assert min(rds) >= 0.5
+    for n in delays:
+        for fac in pts:
+            prm = perturbed(P, fac)
+            poles = closed_loop_poles(prm, ctrl, rate, extra_delay_samples=n)
+            assert np.max(np.abs(poles)) < 1.0, (n, fac)
+            r = loop_response(prm, ctrl, S, rate, f, extra_delay_samples=n)
+            mag = np.abs(r.transmissibility)
+            peaks.append(mag.max())
+            amps.append(np.max(mag[band] / np.abs(r.passive[band])))
+            rds.append(np.min(np.abs(1.0 + r.loop_gain)))
+            at = loop_response(prm, ctrl, S, rate, np.array([5.0, 20.0]),
+                               extra_delay_samples=n).transmissibility
+            iso.append(100.0 * (1.0 - np.abs(at)))
+    assert min(rds) >= 0.5 - 0.005  # (tune's 300-point grid against this 1500-point one)
     verdict = text.split("# Verdict:")[1].splitlines()[0]
     for head, target, word, got in ((head_worst, peak_target, "peak", peaks),
                                     (head_amp, 1.5, "amplification", amps)):
@@ -255,7 +262,15 @@ def test_damped_presets_meet_the_targets_on_their_set(preset: str, rate: float,
     nominal, default = report(P, ctrl, S, rate), report(P, base, S, rate)
     for k in ("5", "20"):
         assert nominal.iso_pct_at[k] >= default.iso_pct_at[k] - 3.0 - 0.01
-    # the header (tune's 300-point grid over its 29 design points) says the same
+    # the damping stays out of the isolation band (DampingTargets.max_share): its part of the
+    # loop gain at 5 and 20 Hz, L - L(damping off), is at most 5 % of the PI's part
+    for fac in pts[:9]:
+        prm, ft = perturbed(P, fac), np.array([5.0, 20.0])
+        whole = loop_response(prm, ctrl, S, rate, ft).loop_gain
+        pi = loop_response(prm, replace(ctrl, damping_gain_v_per_m_s2=0.0), S, rate,
+                           ft).loop_gain
+        assert np.all(np.abs(whole - pi) <= 0.05 * np.abs(pi) * (1 + 1e-6)), fac
+    # the header (tune's 300-point grid over its design points) says the same
     assert peaks[0] == pytest.approx(head_nominal, rel=0.02)
     assert max(peaks) == pytest.approx(head_worst, rel=0.03)
     assert max(amps) == pytest.approx(head_amp, rel=0.03)

@@ -17,11 +17,32 @@ from hydro_iso.core.injection import FaultSpecError, parse_fault
 from hydro_iso.core.loop import SimResult, simulate
 from hydro_iso.core.lti import closed_loop_poles, loop_response, report
 from hydro_iso.core.params import ControllerParams, MachineAccelParams, PlantParams, SensorParams
+from hydro_iso.core.tune import (
+    DEFAULT_SET,
+    PlantSet,
+    TuneError,
+    design_points,
+    evaluate,
+    parse_uncertainty,
+    perturbed,
+    point_delay,
+    point_sensor,
+)
 
 P = PlantParams()
 S = SensorParams()
 RATE = 1000.0
 IDEAL = MachineAccelParams().sensor()
+#: tuned_damped as designed before the realtime delay was in tune's set (8e0b01e): 0 extra
+#: samples only; a fixed controller for the checks below
+OLD_DAMPED = ControllerParams(
+    kp=0.07734560156623477, ki_per_s=11660.723199678017, notch_hz=97.31558310751223,
+    notch_width_hz=92.85201630695484, notch_depth=6.143788318826094e-09,
+    feedforward_gain=78.91734902454692, feedforward_lead_s=0.0006537869456368435,
+    damping_gain_v_per_m_s2=0.3327712168562297, damping_hz=438.7795066199265,
+    damping_ratio=38.516205189912846, damping_zero_hz=138.58191702220566,
+    damping_zero_ratio=0.5098084550251093, damping_pole_hz=379.90133078374527,
+    damping_pole_ratio=0.5710947011962889)
 
 
 def _ratio(run: SimResult, f: float, t0: float = 1.0) -> complex:
@@ -32,6 +53,8 @@ def _ratio(run: SimResult, f: float, t0: float = 1.0) -> complex:
 
 
 def _preset(name: str) -> ControllerParams:
+    if name == "old_damped":
+        return OLD_DAMPED
     ctrl = load_controller(name)
     assert ctrl is not None
     return ctrl
@@ -39,7 +62,8 @@ def _preset(name: str) -> ControllerParams:
 
 @pytest.mark.parametrize(("preset", "delay", "freq_hz"), [
     ("tuned", 1, 90.0), ("tuned", 1, 142.0), ("tuned", 2, 142.0),
-    ("tuned_damped", 1, 90.0), ("tuned_damped", 1, 142.0), ("tuned_damped", 1, 200.0)])
+    ("tuned_damped", 1, 90.0), ("tuned_damped", 1, 142.0), ("tuned_damped", 1, 200.0),
+    ("old_damped", 1, 142.0)])
 def test_extra_delay_in_lti_is_the_delayed_command_in_the_time_domain(
         preset: str, delay: int, freq_hz: float) -> None:
     """The time-domain loop with every command reaching the plant ``delay`` periods later
@@ -76,11 +100,11 @@ def test_extra_delay_is_z_inverse_on_the_loop_gain() -> None:
 
 
 def test_poles_with_extra_delay_predict_the_time_domain() -> None:
-    """tuned_damped (the preset before realtime delay was in the set) is stable with one extra
-    sample (min|1+L| 0.19) and unstable with two (the Nyquist curve encircles -1 although
-    min|1+L| is 0.46: only the poles tell); the delayed time-domain loop (output limit out of
-    the way) decays and grows accordingly."""
-    ctrl = replace(_preset("tuned_damped"), output_limit_v=1e3)
+    """The damped preset designed without delay in the set is stable with one extra sample
+    (min|1+L| 0.19) and unstable with two (the Nyquist curve encircles -1 although min|1+L| is
+    0.46: only the poles tell); the delayed time-domain loop (output limit out of the way)
+    decays and grows accordingly."""
+    ctrl = replace(OLD_DAMPED, output_limit_v=1e3)
     rho = {n: float(np.max(np.abs(closed_loop_poles(P, ctrl, RATE, extra_delay_samples=n))))
            for n in (0, 1, 2)}
     assert rho[0] < 1.0 and rho[1] < 1.0 < rho[2]
@@ -141,3 +165,58 @@ def test_machine_accelerometer_bandwidth_in_lti_is_the_sensor_in_the_time_domain
         loop_response(P, replace(ctrl, damping_gain_v_per_m_s2=0.5
                                  * ctrl.damping_gain_v_per_m_s2), S, RATE, f).loop_gain,
         rtol=1e-12)
+
+
+def test_uncertainty_spec_realtime_entries() -> None:
+    unc = parse_uncertainty("K_ce=1:1,delay_samples=0:2,machine_accel_hz=300:inf")
+    assert unc["delay_samples"] == (0.0, 2.0) and unc["machine_accel_hz"] == (300.0, math.inf)
+    assert "delay_samples" not in parse_uncertainty("")  # default: no extra delay
+    for bad, msg in (("delay_samples=0:1.5", "whole samples"),
+                     ("delay_samples=1:0", "whole samples"),
+                     ("delay_samples=0:9", "whole samples"),
+                     ("machine_accel_hz=0:inf", "bandwidths"),
+                     ("machine_accel_hz=inf:inf", "bandwidths"),
+                     ("delay=0:1", "unknown")):
+        with pytest.raises(TuneError, match=msg):
+            parse_uncertainty(bad)
+    unc = dict(DEFAULT_SET, K_ce=(1.0, 1.0), K_Q=(1.0, 1.0), delay_samples=(0.0, 1.0),
+               machine_accel_hz=(300.0, math.inf))
+    pts = design_points(P, unc, 3, 1)
+    # (9 corners + 3 interior) at 2 delays x 2 sensors, the nominal level first
+    assert len(pts) == 12 * 4
+    assert pts[0] == {"K_ce": 1.0, "K_Q": 1.0, "K_L": 1.0, "M": 1.0, "delay_samples": 0.0,
+                      "machine_accel_hz": math.inf}
+    assert {(p["delay_samples"], p["machine_accel_hz"]) for p in pts} == {
+        (0.0, math.inf), (1.0, math.inf), (0.0, 300.0), (1.0, 300.0)}
+    assert len(design_points(P, unc, 3, 1, corners=False)) == 3 * 4
+
+
+def test_tune_set_with_delay_and_sensor_agrees_with_report() -> None:
+    """tune's vectorised evaluation (poles grouped by delay and sensor, z^-N on its grid, the
+    sensor in the measured acceleration) against lti.report one point at a time: stability at
+    every point; min|1+L| (tune's 300-point grid against report's 1500) to 0.01 for the
+    undamped preset, whose Nyquist curve is smooth; |T| at the targets to 1e-9."""
+    unc = dict(DEFAULT_SET, K_ce=(1.0, 1.0), K_Q=(1.0, 1.0), delay_samples=(0.0, 2.0),
+               machine_accel_hz=(300.0, math.inf))
+    pts = design_points(P, unc, 2, 5)
+    ps = PlantSet.build(P, S, pts, RATE, [5.0, 20.0], machine_sensor=IDEAL)
+    for name in ("tuned", "old_damped", "tuned_damped"):
+        ctrl = _preset(name)
+        fg = evaluate(ctrl, ps)
+        unstable = {0: 0, 1: 0, 2: 0}
+        for i, fac in enumerate(pts):
+            kw = {"extra_delay_samples": point_delay(fac), "machine_sensor": point_sensor(IDEAL,
+                                                                                       fac)}
+            rep = report(perturbed(P, fac), ctrl, S, RATE, **kw)  # type: ignore[arg-type]
+            assert rep.stable == fg.stable[i], (name, fac)
+            unstable[point_delay(fac)] += not rep.stable
+            if name == "tuned":
+                assert fg.min_return_difference[i] == pytest.approx(
+                    rep.min_return_difference, abs=0.01), fac
+            t = loop_response(perturbed(P, fac), ctrl, S, RATE, np.array([5.0, 20.0]),
+                              **kw).transmissibility  # type: ignore[arg-type]
+            np.testing.assert_allclose(fg.abs_t[i], np.abs(t), rtol=1e-9)
+        if name == "old_damped":  # designed without delay: it fails with one extra sample
+            assert unstable[1] > 0
+        if name == "tuned_damped":  # designed with 0 and 1 extra samples: holds there
+            assert unstable[0] == unstable[1] == 0
