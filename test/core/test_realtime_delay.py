@@ -220,3 +220,21 @@ def test_tune_set_with_delay_and_sensor_agrees_with_report() -> None:
             assert unstable[1] > 0
         if name == "tuned_damped":  # designed with 0 and 1 extra samples: holds there
             assert unstable[0] == unstable[1] == 0
+
+
+def test_transmissibility_cli_extra_delay(capsys: pytest.CaptureFixture[str]) -> None:
+    """``transmissibility --extra-delay N`` is lti.report with N extra samples; bad N: exit 2."""
+    import json
+
+    from hydro_iso.cli import main
+
+    assert main(["transmissibility", "--controller", "tuned", "--extra-delay", "1",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    want = report(P, _preset("tuned"), S, RATE, extra_delay_samples=1)
+    assert out["extra_delay_samples"] == 1
+    assert out["min_return_difference"] == pytest.approx(want.min_return_difference, rel=1e-12)
+    assert out["iso_pct_at"]["20"] == pytest.approx(want.iso_pct_at["20"], rel=1e-12)
+    assert out["iso_pct_at"]["20"] < report(P, _preset("tuned"), S, RATE).iso_pct_at["20"] - 5
+    assert main(["transmissibility", "--extra-delay", "-1"]) == 2
+    assert "--extra-delay -1" in capsys.readouterr().err
