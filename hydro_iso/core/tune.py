@@ -8,8 +8,10 @@ models the simulation runs (:func:`~hydro_iso.core.lti.plant_response`,
 so the design and the simulation cannot drift.
 
 The set: multiplicative ranges on K_ce, K_Q, K_L and M (defaults: the issue's x[0.5, 1.5],
-+-20 %, +-20 %, +-10 %).  The design points are the 3^4 = 81 grid corners (low, nominal, high of
-each) plus seeded interior samples.  The design maximises the worst-case isolation at the user's
++-20 %, +-20 %, +-10 %), and optionally the realtime loop's (:data:`REALTIME`: extra samples of
+command delay, the machine accelerometer's bandwidth), every plant point at each of its
+levels.  The design points are the 3^4 = 81 grid corners (low, nominal, high of each) plus
+seeded interior samples.  The design maximises the worst-case isolation at the user's
 frequencies (the worst |T| over the set, normalised by each target's allowed |T|, minimised as a
 minimax) subject to every design point being stable (closed-loop poles) with
 min |1 + L| >= ``min_return_difference`` (0.5: GM >= 6 dB, PM >= 29 deg).  A fresh set of
@@ -103,9 +105,9 @@ def parse_uncertainty(text: str) -> dict[str, tuple[float, float]]:
                 raise TuneError(f"uncertainty {item!r}: need whole samples 0 <= LO <= HI <= "
                                 f"{MAX_EXTRA_DELAY}")
         elif name == "machine_accel_hz":
-            if not (0.0 < lo <= hi and math.isfinite(lo)):
+            if not 0.0 < lo <= hi:
                 raise TuneError(f"uncertainty {item!r}: need 0 < LO <= HI bandwidths [Hz] "
-                                "(HI may be inf: ideal)")
+                                "(inf: ideal)")
         elif not (0.0 < lo <= 1.0 <= hi < 100.0):
             raise TuneError(f"uncertainty {item!r}: need 0 < LO <= 1 <= HI < 100 (factors of "
                             "the nominal value)")

@@ -171,11 +171,13 @@ def test_uncertainty_spec_realtime_entries() -> None:
     unc = parse_uncertainty("K_ce=1:1,delay_samples=0:2,machine_accel_hz=300:inf")
     assert unc["delay_samples"] == (0.0, 2.0) and unc["machine_accel_hz"] == (300.0, math.inf)
     assert "delay_samples" not in parse_uncertainty("")  # default: no extra delay
+    assert parse_uncertainty("machine_accel_hz=inf:inf")["machine_accel_hz"] == (math.inf,
+                                                                                 math.inf)
     for bad, msg in (("delay_samples=0:1.5", "whole samples"),
                      ("delay_samples=1:0", "whole samples"),
                      ("delay_samples=0:9", "whole samples"),
                      ("machine_accel_hz=0:inf", "bandwidths"),
-                     ("machine_accel_hz=inf:inf", "bandwidths"),
+                     ("machine_accel_hz=450:300", "bandwidths"),
                      ("delay=0:1", "unknown")):
         with pytest.raises(TuneError, match=msg):
             parse_uncertainty(bad)
