@@ -53,6 +53,7 @@ from rclpy.duration import Duration
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.utilities import remove_ros_args
@@ -152,6 +153,7 @@ class RecorderNode(Node):
         self._clock_written: bytes | None = None
         self._from_executor: deque[tuple[int, bytes, int]] = deque()
         self._stop = threading.Event()
+        self._stop_ns: int | None = None  # wall time of the stop request: the last drain's end
         self._thread = threading.Thread(target=self._run, name="recorder-take", daemon=True)
         self._lock = threading.Lock()  # guards _metadata / error for other threads
         self._metadata: BagMetadata | None = None
@@ -174,7 +176,13 @@ class RecorderNode(Node):
         return self._thread.is_alive()
 
     def stop(self) -> BagMetadata:
-        """Stop recording, finalise the bag (indexes, metadata.yaml) and return its metadata."""
+        """Stop recording, finalise the bag (indexes, metadata.yaml) and return its metadata.
+
+        What reached the reader queues before the request is written; messages arriving after
+        it are not (the publishers may run on: a drain that chased them ended only when the
+        recorder, starved beside the plant, happened to catch up: 15-19 s in 2 of 25 stops)."""
+        if self._stop_ns is None:
+            self._stop_ns = time.time_ns()
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join()
@@ -217,7 +225,7 @@ class RecorderNode(Node):
                         self._publish_diagnostics()
                         next_diag = now + cfg.diagnostics_period_s
                     time.sleep(cfg.poll_period_s)
-            self._drain()
+            self._drain(self._stop_ns)
         except (RCLError, InvalidHandle) as err:
             if self.context.ok():
                 self.error = f"ROS error while recording: {err}"
@@ -254,8 +262,9 @@ class RecorderNode(Node):
             self._publish_diagnostics()
             self._diag_pub.wait_for_all_acked(Duration(seconds=0.2))
 
-    def _drain(self) -> int:
-        """Take and write every queued message of every subscription; returns the count."""
+    def _drain(self, until_ns: int | None = None) -> int:
+        """Take and write every queued message of every subscription; returns the count.  With
+        ``until_ns``, a topic's queue is left at its first message received after that time."""
         writer = self._writer
         taken = self._drain_executor_queue()
         clock: bytes | None = None
@@ -279,6 +288,8 @@ class RecorderNode(Node):
                                 rec.dropped = 0  # interleaved numbers were no gaps
                         rec.last_seq = seq
                     taken += 1
+                    if until_ns is not None and rx > until_ns:
+                        break
         if clock is not None and clock != self._clock_written:
             self._report_progress(clock)
         return taken
@@ -391,11 +402,6 @@ class RecorderNode(Node):
         self._diag_pub.publish(msg)
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    """SIGTERM handler: stop like on Ctrl-C (rclpy installs none for a non-default context)."""
-    raise KeyboardInterrupt
-
-
 def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
     """Record until SIGINT/SIGTERM, then finalise the bag; returns a process exit code.
 
@@ -429,8 +435,11 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
 
 
 def _record(config: RecorderConfig, ros_args: Sequence[str] | None) -> int:
+    from hydro_iso.nodes.spin import StopRequest
+
     context = Context()
-    rclpy.init(args=list(ros_args) if ros_args else None, context=context)
+    rclpy.init(args=list(ros_args) if ros_args else None, context=context,
+               signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = RecorderNode(config, context=context)
     except BagError as err:
@@ -439,23 +448,25 @@ def _record(config: RecorderConfig, ros_args: Sequence[str] | None) -> int:
         return 1
     executor = SingleThreadedExecutor(context=context)  # honours the recorder's callback group
     executor.add_node(node)
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    # SIGINT and SIGTERM only set a flag, also when SIGINT was ignored at start (a background
+    # job of a non-interactive shell): no KeyboardInterrupt inside rclpy or the bag writer, and a
+    # second signal while the bag is finished changes nothing; the caller's handlers come back
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopRequest().install()
     node.start()
     try:
-        while context.ok() and node.running:
+        while context.ok() and node.running and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # finish the bag whatever comes next
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
         meta = node.stop()
-        signal.signal(signal.SIGTERM, previous)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
         stats = node.stats
         executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if node.failure is not None:
         print(f"hydro-iso record: ERROR: {node.error}", flush=True)
         return 1

@@ -559,3 +559,28 @@ def test_the_recorder_gets_a_deep_udp_receive_buffer_under_localhost(tmp_path: P
                  {spin.RANGE_ENV: "LOCALHOST", spin.STATIC_PEERS_ENV: "10.0.0.2"}):
         before = dict(kept)
         assert spin.choose_recorder_transports(kept) is None and kept == before
+
+
+def test_the_recorder_stops_on_sigint_that_its_shell_ignored(domain_id: int,
+                                                             tmp_path: Path) -> None:
+    """A non-interactive shell starts a background job (``hydro_iso_recorder BAG &``) with SIGINT
+    ignored, and Python then installs no KeyboardInterrupt handler: the recorder installs its
+    own, so SIGINT still finishes the bag (exit 0, the summary line), as for the loop nodes."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [*processes.executable("hydro_iso_recorder"), str(tmp_path / "bag")], env=env,
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        time.sleep(3.0)  # imported, initialised, recording its own /rosout
+        assert proc.poll() is None, proc.communicate()[0]
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=15)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, out
+    assert "recorded " in out and "Traceback" not in out, out
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
