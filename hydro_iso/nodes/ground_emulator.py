@@ -12,7 +12,9 @@ plant's disturbance input), both stamped with the sample time.
   ``sample_lead_us`` before that instant (the motion is known in advance), so the plant has
   the ground of its own sample instant and the controller the accelerometer sample of it, as
   with a data-acquisition system that samples all channels synchronously.  The values are
-  then those of the offline run.  ``motion_start = immediate`` free-runs from start-up.
+  then those of the offline run.  The few motion samples whose lead time had passed when the
+  first ``/joint_states`` sample arrived are published late at the lock, so the stamps run on
+  without a gap.  ``motion_start = immediate`` free-runs from start-up.
 * lockstep (``use_sim_time``): one sample per ``/clock`` tick, at the tick's time, on the
   plant's grid (``t_k = k / accel_rate_hz``) so the values are those of the offline run.
 
@@ -233,10 +235,24 @@ class GroundEmulator(SchemaNode):
             g, imu = GroundSample(0.0, 0.0, 0.0), (None if self.recorded is None else 0.0)
         else:  # phase-locked: sample i of the motion grid, published lead_ns early
             i = self._first_index + k
+            if k == 0:
+                self._publish_lock_gap(origin, i)
             stamp = origin + sample_stamp_ns(i, self.rate_hz)
             g, imu = self._grid_sample(i, 0, _RT_BLOCK)
         self._publish(stamp, g, imu)
         return True
+
+    def _publish_lock_gap(self, origin: int, first: int) -> None:
+        """At the phase lock: the motion-grid samples between the at-rest grid's last stamp and
+        ``first`` (the first one that could be published ``lead_ns`` early), late, in order.
+        Without them the stamps jumped by 2-3 periods there, and the controller counted the
+        samples as lost and restarted its command generator 20 ms into every run."""
+        period = self.stats.period_ns
+        last = self._last_stamp
+        start = 0 if last is None else max(0, (last - origin) // period + 1)
+        for m in range(start, first):
+            g, imu = self._grid_sample(m, 0, _RT_BLOCK)
+            self._publish(origin + sample_stamp_ns(m, self.rate_hz), g, imu)
 
     # -- diagnostics / shutdown ---------------------------------------------------------------
 
