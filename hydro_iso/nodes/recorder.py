@@ -66,6 +66,7 @@ from hydro_iso.bag.options import RecorderConfig, add_record_arguments, record_c
 from hydro_iso.bag.qos import Qos, adapt_request
 from hydro_iso.bag.writer import BagStorageError, BagWriter, TopicSpec, WriteFailure
 from hydro_iso.nodes import qos
+from hydro_iso.nodes.timing import raise_own_priority
 
 try:
     from rclpy._rclpy_pybind11 import RCLError
@@ -211,6 +212,12 @@ class RecorderNode(Node):
     # -- take thread -----------------------------------------------------------------------
 
     def _run(self) -> None:
+        # one SCHED_FIFO step above the recorder's own middleware threads (still below the
+        # loop's): at their priority a receive thread with data never yields to it (a FIFO
+        # thread runs until it blocks), the reader queues grow, and Fast DDS's linear scans of
+        # them on every received message (History::get_change_nts, remove_fragmented_changes_
+        # until: 39 % of the recorder's CPU in a profile) make the receive threads busier still
+        raise_own_priority()
         cfg = self.config
         next_discovery = next_diag = 0.0
         try:

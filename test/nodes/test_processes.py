@@ -584,3 +584,35 @@ def test_the_recorder_stops_on_sigint_that_its_shell_ignored(domain_id: int,
     assert proc.returncode == 0, out
     assert "recorded " in out and "Traceback" not in out, out
     assert (tmp_path / "bag" / "metadata.yaml").is_file()
+
+
+def test_the_recorders_take_thread_runs_above_its_middleware(domain_id: int,
+                                                            tmp_path: Path) -> None:
+    """``hydro_iso_recorder BAG``: the threads it starts at the recorder's SCHED_FIFO priority
+    but the take thread, one above (below the loop nodes): at one priority a busy receive
+    thread never yields to it (nodes/recorder.py ``_run``)."""
+    from hydro_iso.nodes.spin import ROLE_RT_PRIORITY
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pytest.skip("SCHED_FIFO not permitted here")
+    env = {k: v for k, v in os.environ.items() if k != "HYDRO_ISO_RT_PRIORITY"}
+    env.update(ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED="1")
+    proc = processes.start(
+        "recorder", [*processes.executable("hydro_iso_recorder"), str(tmp_path / "bag")],
+        tmp_path, env)
+    want = ROLE_RT_PRIORITY["recorder"]
+    try:
+        deadline = time.monotonic() + 60.0
+        while "recording " not in proc.output() and time.monotonic() < deadline:
+            assert proc.running(), proc.output()
+            time.sleep(0.05)
+        fifo = {prio for policy, prio in _thread_policies(proc.popen.pid)
+                if policy == os.SCHED_FIFO}  # (threads from before run(): normal scheduling)
+        assert fifo == {want, want + 1}
+        assert want + 1 < min(ROLE_RT_PRIORITY[n] for n in ("plant", "controller",
+                                                            "ground_emulator"))
+    finally:
+        assert proc.stop() == 0, proc.output()
