@@ -190,7 +190,6 @@ class PlantSet:
     # the damping measures), the extra delay in these factors on the command path
     delay_grid: ComplexArray  # (P, F) z^-N, N the point's extra samples of delay
     delay_t: ComplexArray  # (P, K)
-    machine_sensors: list[SensorParams]  # per point
     groups: list[tuple[int, SensorParams, list[int]]]  # (delay, sensor, point indices)
 
     @staticmethod
@@ -206,12 +205,10 @@ class PlantSet:
         zg, zt = np.exp(-2j * math.pi * grid * dt), np.exp(-2j * math.pi * tf * dt)
         msensor = machine_sensor or MachineAccelParams().sensor()
         yi, ygt, yit, phis, gs, yg, ai, ag, ait, agt, rows, dg, dtt = ([] for _ in range(13))
-        sensors: list[SensorParams] = []
         groups: dict[tuple[int, SensorParams], list[int]] = {}
         for i, fac in enumerate(factors):
             prm = perturbed(nominal, fac)
             ms, delay = point_sensor(msensor, fac), point_delay(fac)
-            sensors.append(ms)
             groups.setdefault((delay, ms), []).append(i)
             sb, sa = machine_sensor_tf(ms, dt)
             m_grid = eval_poly(sb, zg) / eval_poly(sa, zg)
@@ -238,7 +235,7 @@ class PlantSet:
                         np.array(phis), np.array(gs), yg_a, np.array(ai), np.array(ag),
                         np.array(ait), np.array(agt), sensor_chain(nominal, sensor, rate_hz, grid),
                         np.abs(yg_a + 1.0), np.array(rows), np.array(dg), np.array(dtt),
-                        sensors, [(d, ms, idx) for (d, ms), idx in groups.items()])
+                        [(d, ms, idx) for (d, ms), idx in groups.items()])
 
 
 @dataclass(frozen=True)
