@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
-import signal
 import sys
 import threading
 import time
@@ -458,7 +457,6 @@ def _record(config: RecorderConfig, ros_args: Sequence[str] | None) -> int:
     # SIGINT and SIGTERM only set a flag, also when SIGINT was ignored at start (a background
     # job of a non-interactive shell): no KeyboardInterrupt inside rclpy or the bag writer, and a
     # second signal while the bag is finished changes nothing; the caller's handlers come back
-    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     stop = StopRequest().install()
     node.start()
     try:
@@ -472,8 +470,7 @@ def _record(config: RecorderConfig, ros_args: Sequence[str] | None) -> int:
         executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        stop.uninstall()
     if node.failure is not None:
         print(f"hydro-iso record: ERROR: {node.error}", flush=True)
         return 1

@@ -478,11 +478,19 @@ class StopRequest:
     def __init__(self) -> None:
         self.event = threading.Event()
         self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
 
     def install(self) -> StopRequest:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._handle)
+            self._previous[sig] = signal.signal(sig, self._handle)
         return self
+
+    def uninstall(self) -> None:
+        """The handlers from before :meth:`install` again (for code that runs inside another
+        program, e.g. ``hydro-iso record`` in a test process)."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         self.signum = signum
