@@ -10,7 +10,8 @@ machine load; ratios are against the baseline measured here):
 * ``realtime_1khz`` / ``realtime_2khz``: ``hydro-iso run case2`` for ``--seconds`` (three node
   processes plus the recorder); the 2 kHz run uses the ``tuned_2khz`` controller.  Wakeup
   latency and on-time cycles of the plant's deadline loop, e2e latency (sample deadline ->
-  answering command at the plant), recorder drops, CPU per process, and what the physics
+  answering command at the plant), recorder drops (sequence gaps plus the plant's per-sample
+  messages missing from the bag), CPU per process, and what the physics
   sees: the plant's watchdog trips, the isolation against the offline run of the same ground,
   controller, plant and rate (``core.loop.simulate``), and ``injected_band_ratio``: the
   machine's RMS velocity in the 63-400 Hz one-third-octave bands over the same in a lockstep
@@ -201,12 +202,22 @@ def _finite(text: str) -> bool:
         return False
 
 
-def _bag_drops(bag: Path) -> int:
+def _bag_drops(bag: Path, samples: float) -> tuple[int, int]:
+    """What the recorder lost of a realtime run of ``samples`` plant cycles: its own count of
+    sequence gaps, and the plant's per-sample messages missing from the bag (a recorder that
+    falls behind and is stopped leaves no gap for what it never took)."""
+    from hydro_iso import contract
     from hydro_iso.bag.reader import BagReader
 
+    per_sample = [contract.JOINT_STATES, contract.PRESSURE_A, contract.PRESSURE_B,
+                  contract.SIM_MACHINE, contract.MACHINE_IMU]
     with BagReader(bag) as r:
         custom = r.metadata.custom_data if r.metadata else {}
-        return int(custom.get("hydro_iso.dropped_messages", "-1"))
+        gaps = int(custom.get("hydro_iso.dropped_messages", "-1"))
+        counts = [r.topics[t.name].message_count if t.name in r.topics else 0
+                  for t in per_sample]
+    n = int(samples) if math.isfinite(samples) else 0
+    return gaps, sum(max(0, n - c) for c in counts)
 
 
 def _loop_run(mode: str, rate_hz: float, controller: str, seconds: float, domain: int,
@@ -244,8 +255,21 @@ def _steady_machine_velocity(work: Path, steady_start_s: float, end_s: float,
 
 
 def _isolation(summary: Any) -> float:
-    value = getattr(summary, "isolation_pct", None) if summary is not None else None
-    return float(value) if isinstance(value, (int, float)) else math.nan
+    """The run's isolation; for a loop the summary judged unstable (its isolation is NaN there)
+    the same figure from the RMS values, so that the bench reports how far off it was (a 3 s
+    2 kHz run on 2 loaded cores can be judged unstable) and says so in ``loop_stable``."""
+    if summary is None:
+        return math.nan
+    value = getattr(summary, "isolation_pct", None)
+    if isinstance(value, (int, float)) and math.isfinite(value):
+        return float(value)
+    from hydro_iso.core.isolation import isolation_pct_from_rms
+
+    rc = getattr(summary, "rms_controlled_m", None)
+    ru = getattr(summary, "rms_uncontrolled_m", None)
+    if isinstance(rc, (int, float)) and isinstance(ru, (int, float)):
+        return isolation_pct_from_rms(rc, ru)
+    return math.nan
 
 
 def bench_realtime(rate_hz: float, controller: str, seconds: float, domain: int,
@@ -274,11 +298,13 @@ def bench_realtime(rate_hz: float, controller: str, seconds: float, domain: int,
         except (OSError, KeyError, ValueError) as err:
             injected_error = f"injected_band_ratio: {err}"
         errors = [e.splitlines()[0] for e in (out.error, ref.error, injected_error) if e]
+        gaps, missing = (_bag_drops(bag, t.get("samples", 0.0)) if bag.is_dir() else (-1, -1))
         res: dict[str, Any] = {
             "rate_hz": rate_hz, "controller": controller, "seconds": seconds,
             "samples": t.get("samples", 0.0),
             "watchdog_trips": t.get("watchdog_trips", math.nan),
             "isolation_pct": iso,
+            "loop_stable": bool(getattr(out.summary, "stable", False)),
             "offline_isolation_pct": offline,
             "isolation_shortfall_pct": offline - iso,
             "lockstep_isolation_pct": _isolation(ref.summary),
@@ -294,7 +320,9 @@ def bench_realtime(rate_hz: float, controller: str, seconds: float, domain: int,
             "e2e_p99_us": t.get("e2e_p99_us", math.nan),
             "e2e_max_us": t.get("e2e_max_us", math.nan),
             "page_faults_minor": t.get("minor_faults", math.nan),
-            "recorder_drops": _bag_drops(bag) if bag.is_dir() else -1,
+            "recorder_drops": gaps + missing if gaps >= 0 else -1,
+            "recorder_gaps": gaps,
+            "recorder_missing": missing,
             "cpu_pct": {**out.cpu_pct, "total": sum(out.cpu_pct.values())},
             "lockstep_reference_steps_per_s": ref.timing.get("lockstep_steps_per_s", math.nan),
             "error": "; ".join(errors) if errors else None,

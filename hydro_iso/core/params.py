@@ -528,8 +528,8 @@ class ProcessParams(Validated):
     cpus: str = p("auto", "", "CPUs this process's threads may run on: a list such as "
                   "'0,2-3' or '1' (a string: -p cpus:=\"'1'\"), 'all' (no pinning) or "
                   "'auto' (by role, with SCHED_FIFO "
-                  "on 2 or more CPUs: the plant (and the recorder, below it) on the last CPU, "
-                  "the controller and ground emulator on any)")
+                  "on 2 or more CPUs: the plant on the last CPU, the controller and ground "
+                  "emulator on any; the recorder, below them, on the first)")
 
     def check_consistency(self) -> None:
         cpu_list(self.cpus)

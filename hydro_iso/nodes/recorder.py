@@ -433,7 +433,7 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
         problem = set_realtime_priority(priority) if priority > 0 else None
         if problem is not None:
             print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
-        # beside the plant, below it (spin.role_cpus); a narrower affinity (taskset) is kept
+        # off the plant's CPU, below the loop (spin.role_cpus); a narrower affinity is kept
         cpus = role_cpus("recorder", allowed, priority > 0 and problem is None)
         if cpus is not None:  # this thread, and the threads it starts from now on
             os.sched_setaffinity(0, cpus)

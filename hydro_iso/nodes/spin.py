@@ -13,8 +13,9 @@ loop as ``hydro-iso run`` (which sets none of it):
   the environment sets the default of every node at once.  Without the permission (no root,
   no ``CAP_SYS_NICE``, ``ulimit -r`` 0) the node logs one warning and runs normally.
 * **CPUs** by role (:func:`role_cpus`, the ``cpus`` parameter, read-only): at SCHED_FIFO on 2
-  or more CPUs the plant and the recorder (below it) run on the last CPU; the controller and
-  the ground emulator may use any (see :func:`role_cpus` for what that changed).
+  or more CPUs the plant runs on the last CPU, the recorder (below every loop thread) on the
+  first; the controller and the ground emulator may use any (see :func:`role_cpus` for what
+  that changed).
 * **Transport**: a realtime node uses Fast DDS's UDPv4 transport only, never shared memory
   (see :data:`REALTIME_TRANSPORTS`): unless ``FASTDDS_BUILTIN_TRANSPORTS`` or
   ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, it sets ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, and
@@ -296,20 +297,30 @@ class ProcessSetup:
 #   but isolation 38-58 %: the ground emulator, lowest on CPU 0, fell behind by 20+ samples
 #   (command generator restarts) and with a driver in the plant's place it starved (the
 #   controller reported it silent);
-# * plant and recorder on CPU 1, controller and ground emulator free (this): 59.0/61.0/59.3 %,
+# * plant and recorder on CPU 1, controller and ground emulator free: 59.0/61.0/59.3 %,
 #   0 drops, e2e p99 1.4-1.8 ms, CPU 149-152 % (recorder 13-18 % instead of 27 %).
+#
+# The recorder on the first CPU instead (2026-12-24, 20 s runs, alternating, quiet machine):
+# on the plant's CPU it lost 1018-75 681 messages in 8 of 12 runs, in 0 of 6 here.  Its CPU
+# was full (perf sched: the plant 55-62 %, the recorder's take thread 11-28 %, controller and
+# ground emulator threads visiting ~10 %, loopback softirq), so the recorder's receive thread,
+# the lowest thread there and pinned, waited 80 % of the time it was runnable; its UDP socket
+# filled to the 8 MB limit for seconds and overflowed.  On CPU 0 it is still the lowest, but the
+# controller and the ground emulator, free to move, go to the plant's CPU when the recorder
+# holds CPU 0, so the two cores' idle time serves it.  Isolation 62.4-63.2 % (62.1-63.5 %
+# before), plant on time 99.92-100 %, recorder 26-28 % of a core (21-24 % before).
 #
 # The plant and the controller on one CPU was worse than unpinned (e2e p99 15 ms): the
 # controller answers while the plant publishes.
 
 
 def role_cpus(role: str, allowed: frozenset[int], fifo: bool) -> frozenset[int] | None:
-    """The CPUs of ``cpus: auto``: the plant and the recorder (below it) on the last CPU (why:
-    the comment above); None: no pinning (fewer than 2 CPUs, normal scheduling, or a role that
-    may run anywhere: the controller, the ground emulator)."""
+    """The CPUs of ``cpus: auto``: the plant on the last CPU, the recorder (below every loop
+    thread) on the first (why: the comment above); None: no pinning (fewer than 2 CPUs, normal
+    scheduling, or a role that may run anywhere: the controller, the ground emulator)."""
     if not fifo or len(allowed) < 2 or role not in ("plant", "recorder"):
         return None
-    return frozenset({max(allowed)})
+    return frozenset({min(allowed) if role == "recorder" else max(allowed)})
 
 
 def resolve_cpus(text: str, role: str, allowed: frozenset[int], fifo: bool

@@ -67,6 +67,9 @@ def test_realtime_figures_are_consistent(quick_bench: dict[str, Any]) -> None:
         assert sec["wakeup_p50_us"] <= sec["wakeup_p99_us"] <= sec["wakeup_max_us"]
         assert sec["e2e_p50_us"] <= sec["e2e_p99_us"] <= sec["e2e_max_us"]
         assert isinstance(sec["recorder_drops"], int) and sec["recorder_drops"] >= 0
+        assert isinstance(sec["loop_stable"], bool)  # unstable: isolation from the RMS values
+        assert math.isfinite(sec["isolation_pct"]), sec["isolation_pct"]
+        assert sec["recorder_drops"] == sec["recorder_gaps"] + sec["recorder_missing"]
         assert sec["watchdog_trips"] >= 0 and sec["watchdog_trips"] == int(sec["watchdog_trips"])
         # the lockstep reference is the exact loop: it equals the offline run of the same
         # ground, controller, plant and rate (to 1e-12 in test_lockstep; here via the summary)

@@ -505,8 +505,8 @@ def test_a_plain_node_process_schedules_itself_by_role(domain_id: int, tmp_path:
 
 
 def test_the_cpus_of_each_role() -> None:
-    """``cpus: auto``: the plant (and the recorder) on the last CPU, the controller and the
-    ground emulator anywhere, at SCHED_FIFO on 2 or more CPUs only; explicit lists are checked
+    """``cpus: auto``: the plant on the last CPU, the recorder on the first, the controller and
+    the ground emulator anywhere, at SCHED_FIFO on 2 or more CPUs only; explicit lists are checked
     against what the process may use."""
     from hydro_iso.core.params import ParameterError, ProcessParams
     from hydro_iso.nodes.spin import resolve_cpus, role_cpus
@@ -514,7 +514,9 @@ def test_the_cpus_of_each_role() -> None:
     two, four = frozenset({0, 1}), frozenset({2, 3, 5, 7})
     assert resolve_cpus("auto", "plant", two, True) == {1}
     assert resolve_cpus("auto", "plant", four, True) == {7}
-    assert role_cpus("recorder", four, True) == {7}
+    assert role_cpus("recorder", four, True) == {2}
+    assert role_cpus("recorder", two, True) == {0}
+    assert role_cpus("recorder", two, False) is None
     assert resolve_cpus("auto", "controller", two, True) is None
     assert resolve_cpus("auto", "ground_emulator", four, True) is None
     assert resolve_cpus("auto", "plant", two, False) is None  # normal scheduling: no pinning
