@@ -413,8 +413,9 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
 
     The calling thread (and so the middleware's threads created after it) runs SCHED_FIFO at
     the recorder's role priority, below the loop nodes (:data:`~hydro_iso.nodes.spin.
-    ROLE_RT_PRIORITY`), where permitted, and then on the plant's CPU (:func:`~hydro_iso.nodes.
-    spin.role_cpus`); both are restored on return (``hydro-iso record`` may run inside another
+    ROLE_RT_PRIORITY`), where permitted, and then on the first CPU, off the plant's
+    (:func:`~hydro_iso.nodes.spin.role_cpus`), which it reports on stderr; both are restored on
+    return (``hydro-iso record`` may run inside another
     program, e.g. a test process, whose later children would inherit them)."""
     from hydro_iso.nodes.spin import (
         choose_recorder_transports,
@@ -434,9 +435,13 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
         if problem is not None:
             print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
         # off the plant's CPU, below the loop (spin.role_cpus); a narrower affinity is kept
-        cpus = role_cpus("recorder", allowed, priority > 0 and problem is None)
+        fifo = priority > 0 and problem is None
+        cpus = role_cpus("recorder", allowed, fifo)
         if cpus is not None:  # this thread, and the threads it starts from now on
             os.sched_setaffinity(0, cpus)
+        placed = cpus if cpus is not None else allowed
+        print(f"hydro-iso record: {f'SCHED_FIFO {priority}' if fifo else 'normal scheduling'}, "
+              f"CPUs {','.join(map(str, sorted(placed)))}", file=sys.stderr)
         return _record(config, ros_args)
 
 

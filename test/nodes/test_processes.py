@@ -436,6 +436,16 @@ def _thread_policies(pid: int) -> set[tuple[int, int]]:
     return out
 
 
+def _fifo_threads(pid: int) -> list[int]:
+    """The SCHED_FIFO threads of process ``pid``."""
+    out = []
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with contextlib.suppress(ProcessLookupError):
+            if os.sched_getscheduler(int(tid)) == os.SCHED_FIFO:
+                out.append(int(tid))
+    return out
+
+
 def _thread_names(pid: int) -> list[str]:
     """The names (``comm``) of the threads of process ``pid``."""
     out = []
@@ -592,7 +602,9 @@ def test_the_recorders_take_thread_runs_above_its_middleware(domain_id: int,
                                                             tmp_path: Path) -> None:
     """``hydro_iso_recorder BAG``: the threads it starts at the recorder's SCHED_FIFO priority
     but the take thread, one above (below the loop nodes): at one priority a busy receive
-    thread never yields to it (nodes/recorder.py ``_run``)."""
+    thread never yields to it (nodes/recorder.py ``_run``); all of them on the first CPU, off
+    the plant's (on it the recorder lost messages in 8 of 12 runs: spin.role_cpus), as its
+    stderr says."""
     from hydro_iso.nodes.spin import ROLE_RT_PRIORITY
 
     try:
@@ -616,5 +628,11 @@ def test_the_recorders_take_thread_runs_above_its_middleware(domain_id: int,
         assert fifo == {want, want + 1}
         assert want + 1 < min(ROLE_RT_PRIORITY[n] for n in ("plant", "controller",
                                                             "ground_emulator"))
+        allowed = os.sched_getaffinity(0)
+        first = {min(allowed)} if len(allowed) >= 2 else allowed
+        placed = {frozenset(os.sched_getaffinity(tid)) for tid in _fifo_threads(proc.popen.pid)}
+        assert placed == {frozenset(first)}, placed
+        cpus = ",".join(map(str, sorted(first)))
+        assert f"hydro-iso record: SCHED_FIFO {want}, CPUs {cpus}" in proc.output()
     finally:
         assert proc.stop() == 0, proc.output()
