@@ -43,7 +43,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from hydro_iso.core.loop import Summary
 
 DOMAIN_ENV = "HYDRO_ISO_BENCH_DOMAIN"
 DEFAULT_DOMAIN = 110  # this suite's ROS domains: 100-119 (tests 100-109, the CLI 110-119)
@@ -202,22 +205,32 @@ def _finite(text: str) -> bool:
         return False
 
 
-def _bag_drops(bag: Path, samples: float) -> tuple[int, int]:
-    """What the recorder lost of a realtime run of ``samples`` plant cycles: its own count of
-    sequence gaps, and the plant's per-sample messages missing from the bag (a recorder that
-    falls behind and is stopped leaves no gap for what it never took)."""
-    from hydro_iso import contract
+def _bag_losses(bag: Path, samples: int, topics: list[str]) -> tuple[int | None, int, int]:
+    """What a recorder lost of a run of ``samples`` steps, from its bag: its own count of
+    sequence gaps (None if the bag does not say), the messages of ``topics`` (each published
+    once per step) missing from the bag (a recorder that falls behind and is stopped leaves no
+    gap for what it never took), and the messages of ``topics`` in the bag."""
     from hydro_iso.bag.reader import BagReader
 
-    per_sample = [contract.JOINT_STATES, contract.PRESSURE_A, contract.PRESSURE_B,
-                  contract.SIM_MACHINE, contract.MACHINE_IMU]
     with BagReader(bag) as r:
         custom = r.metadata.custom_data if r.metadata else {}
-        gaps = int(custom.get("hydro_iso.dropped_messages", "-1"))
-        counts = [r.topics[t.name].message_count if t.name in r.topics else 0
-                  for t in per_sample]
-    n = int(samples) if math.isfinite(samples) else 0
-    return gaps, sum(max(0, n - c) for c in counts)
+        gaps = custom.get("hydro_iso.dropped_messages")
+        counts = [r.topics[name].message_count if name in r.topics else 0 for name in topics]
+    return (None if gaps is None else int(gaps), sum(max(0, samples - n) for n in counts),
+            sum(counts))
+
+
+def _realtime_bag_drops(bag: Path, samples: float) -> tuple[int, int]:
+    """Sequence gaps (-1 if the bag does not say) and the plant's per-sample messages missing
+    from the bag of a realtime run of ``samples`` plant cycles."""
+    from hydro_iso import contract
+
+    per_sample = [t.name for t in (contract.JOINT_STATES, contract.PRESSURE_A,
+                                   contract.PRESSURE_B, contract.SIM_MACHINE,
+                                   contract.MACHINE_IMU)]
+    gaps, missing, _ = _bag_losses(bag, int(samples) if math.isfinite(samples) else 0,
+                                   per_sample)
+    return (-1 if gaps is None else gaps), missing
 
 
 def _loop_run(mode: str, rate_hz: float, controller: str, seconds: float, domain: int,
@@ -254,22 +267,16 @@ def _steady_machine_velocity(work: Path, steady_start_s: float, end_s: float,
     return np.interp(grid, k, cols["machine_velocity_m_s"])
 
 
-def _isolation(summary: Any) -> float:
-    """The run's isolation; for a loop the summary judged unstable (its isolation is NaN there)
-    the same figure from the RMS values, so that the bench reports how far off it was (a 3 s
-    2 kHz run on 2 loaded cores can be judged unstable) and says so in ``loop_stable``."""
-    if summary is None:
-        return math.nan
-    value = getattr(summary, "isolation_pct", None)
-    if isinstance(value, (int, float)) and math.isfinite(value):
-        return float(value)
+def _isolation(summary: Summary | None) -> float:
+    """The run's isolation from its RMS values: ``summary.isolation_pct`` for a stable loop,
+    and the same figure for one the summary judged unstable (NaN there), so that the bench
+    reports how far off it was (a 3 s 2 kHz run on 2 loaded cores can be judged unstable) and
+    says so in ``loop_stable``."""
     from hydro_iso.core.isolation import isolation_pct_from_rms
 
-    rc = getattr(summary, "rms_controlled_m", None)
-    ru = getattr(summary, "rms_uncontrolled_m", None)
-    if isinstance(rc, (int, float)) and isinstance(ru, (int, float)):
-        return isolation_pct_from_rms(rc, ru)
-    return math.nan
+    if summary is None:
+        return math.nan
+    return isolation_pct_from_rms(summary.rms_controlled_m, summary.rms_uncontrolled_m)
 
 
 def bench_realtime(rate_hz: float, controller: str, seconds: float, domain: int,
@@ -298,13 +305,14 @@ def bench_realtime(rate_hz: float, controller: str, seconds: float, domain: int,
         except (OSError, KeyError, ValueError) as err:
             injected_error = f"injected_band_ratio: {err}"
         errors = [e.splitlines()[0] for e in (out.error, ref.error, injected_error) if e]
-        gaps, missing = (_bag_drops(bag, t.get("samples", 0.0)) if bag.is_dir() else (-1, -1))
+        gaps, missing = (_realtime_bag_drops(bag, t.get("samples", 0.0)) if bag.is_dir()
+                          else (-1, -1))
         res: dict[str, Any] = {
             "rate_hz": rate_hz, "controller": controller, "seconds": seconds,
             "samples": t.get("samples", 0.0),
             "watchdog_trips": t.get("watchdog_trips", math.nan),
             "isolation_pct": iso,
-            "loop_stable": bool(getattr(out.summary, "stable", False)),
+            "loop_stable": out.summary is not None and out.summary.stable,
             "offline_isolation_pct": offline,
             "isolation_shortfall_pct": offline - iso,
             "lockstep_isolation_pct": _isolation(ref.summary),
@@ -436,17 +444,11 @@ def _recorded_loop_messages(bag: Path, samples: int) -> dict[str, Any]:
     recorder's own count) plus loop messages missing from the bag (every loop topic carries
     at least one message per step; a loss at the end leaves no gap)."""
     from hydro_iso import contract
-    from hydro_iso.bag.reader import BagReader
 
     loop_topics = [t.name for t in contract.ALL_TOPICS if t is not contract.DIAGNOSTICS]
-    with BagReader(bag) as r:
-        counts = {name: (r.topics[name].message_count if name in r.topics else 0)
-                  for name in [*loop_topics, "/clock"]}
-        gaps = int((r.metadata.custom_data if r.metadata else {}).get(
-            "hydro_iso.dropped_messages", "0"))
-    missing = sum(max(0, samples - n) for n in counts.values())
-    return {"gaps": gaps, "missing": missing, "drops": gaps + missing,
-            "messages": sum(counts.values())}
+    gaps_said, missing, messages = _bag_losses(bag, samples, [*loop_topics, "/clock"])
+    gaps = 0 if gaps_said is None else gaps_said
+    return {"gaps": gaps, "missing": missing, "drops": gaps + missing, "messages": messages}
 
 
 def bench_lockstep(seconds: float, domain: int, n_runs: int = LOCKSTEP_RUNS) -> dict[str, Any]:

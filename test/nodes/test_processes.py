@@ -427,23 +427,26 @@ def test_the_transport_and_priority_are_chosen_before_rclpy_init(tmp_path: Path,
         ["plant", "controller", "ground_emulator"]
 
 
-def _thread_policies(pid: int) -> set[tuple[int, int]]:
-    """(policy, priority) of every thread of process ``pid``."""
-    out = set()
-    for tid in os.listdir(f"/proc/{pid}/task"):
-        with contextlib.suppress(ProcessLookupError):
-            out.add((os.sched_getscheduler(int(tid)), os.sched_getparam(int(tid)).sched_priority))
-    return out
-
-
-def _fifo_threads(pid: int) -> list[int]:
-    """The SCHED_FIFO threads of process ``pid``."""
+def _threads(pid: int) -> list[tuple[int, int, frozenset[int]]]:
+    """(policy, priority, CPU affinity) of every thread of process ``pid`` (a thread that ends
+    meanwhile is left out)."""
     out = []
     for tid in os.listdir(f"/proc/{pid}/task"):
         with contextlib.suppress(ProcessLookupError):
-            if os.sched_getscheduler(int(tid)) == os.SCHED_FIFO:
-                out.append(int(tid))
+            t = int(tid)
+            out.append((os.sched_getscheduler(t), os.sched_getparam(t).sched_priority,
+                        frozenset(os.sched_getaffinity(t))))
     return out
+
+
+def _thread_policies(pid: int) -> set[tuple[int, int]]:
+    """(policy, priority) of every thread of process ``pid``."""
+    return {(policy, prio) for policy, prio, _ in _threads(pid)}
+
+
+def _thread_cpus(pid: int) -> set[frozenset[int]]:
+    """The CPU affinity of every thread of process ``pid``."""
+    return {cpus for _, _, cpus in _threads(pid)}
 
 
 def _thread_names(pid: int) -> list[str]:
@@ -452,15 +455,6 @@ def _thread_names(pid: int) -> list[str]:
     for tid in os.listdir(f"/proc/{pid}/task"):
         with contextlib.suppress(OSError):
             out.append(Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip())
-    return out
-
-
-def _thread_cpus(pid: int) -> set[frozenset[int]]:
-    """The CPU affinity of every thread of process ``pid``."""
-    out = set()
-    for tid in os.listdir(f"/proc/{pid}/task"):
-        with contextlib.suppress(ProcessLookupError):
-            out.add(frozenset(os.sched_getaffinity(int(tid))))
     return out
 
 
@@ -623,14 +617,14 @@ def test_the_recorders_take_thread_runs_above_its_middleware(domain_id: int,
         while "recording " not in proc.output() and time.monotonic() < deadline:
             assert proc.running(), proc.output()
             time.sleep(0.05)
-        fifo = {prio for policy, prio in _thread_policies(proc.popen.pid)
-                if policy == os.SCHED_FIFO}  # (threads from before run(): normal scheduling)
+        threads = [t for t in _threads(proc.popen.pid) if t[0] == os.SCHED_FIFO]
+        fifo = {prio for _, prio, _ in threads}  # (threads from before run(): normal scheduling)
         assert fifo == {want, want + 1}
         assert want + 1 < min(ROLE_RT_PRIORITY[n] for n in ("plant", "controller",
                                                             "ground_emulator"))
         allowed = os.sched_getaffinity(0)
         first = {min(allowed)} if len(allowed) >= 2 else allowed
-        placed = {frozenset(os.sched_getaffinity(tid)) for tid in _fifo_threads(proc.popen.pid)}
+        placed = {cpus for _, _, cpus in threads}
         assert placed == {frozenset(first)}, placed
         cpus = ",".join(map(str, sorted(first)))
         assert f"hydro-iso record: SCHED_FIFO {want}, CPUs {cpus}" in proc.output()
