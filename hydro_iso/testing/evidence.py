@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -218,10 +219,15 @@ def bag_per_topic(bag: Path) -> dict[str, tuple[int, int, int, int]]:
     return {k: (v[0], v[1], v[2], v[3]) for k, v in out.items()}
 
 
-def plant_samples(work: Path, from_ns: int, to_ns: int, node: str = "plant") -> int:
-    """Samples the plant (or controller) logged with stamps in [from_ns, to_ns] (wall ns)."""
+def plant_samples(work: Path, from_ns: int, to_ns: int, node: str = "plant",
+                  outside: Sequence[tuple[int, int]] = ()) -> int:
+    """Samples the plant (or controller) logged with stamps in [from_ns, to_ns] (wall ns),
+    not counting those stamped inside an ``outside`` interval [a, b)."""
     from hydro_iso.nodes.runlog import load_log
 
     log, _ = load_log(work / f"{node}.npz")
     stamps = log["stamp_ns"]
-    return int(((stamps >= from_ns) & (stamps <= to_ns)).sum())
+    keep = (stamps >= from_ns) & (stamps <= to_ns)
+    for a, b in outside:
+        keep &= (stamps < a) | (stamps >= b)
+    return int(keep.sum())

@@ -46,6 +46,7 @@ from hydro_iso.testing.evidence import (
     wall_ns,
 )
 from hydro_iso.testing.loop import RESTART_TIMEOUT_S, Loop, running_loop, start_recorder
+from hydro_iso.testing.stalls import Interval, clean_window, last_clean_window, stalled_ns
 
 RAMP_S = WATCHDOG_RAMP_S  # the plant's defaults (watchdog_timeout_s, watchdog_ramp_s)
 TIMEOUT_S = WATCHDOG_TIMEOUT_S
@@ -57,6 +58,12 @@ MAX_SATURATED_FRACTION = 0.05
 RECOVERY_S = 0.5
 ISOLATION_WINDOW_S = 1.0
 ISOLATION_TOLERANCE_PCT = 5.0  # points below the reference window (as issue 9's acceptance)
+#: the windows hold no platform stall (testing.stalls) and start SETTLE_S or more after one:
+#: the loop missed 20-30 samples in each and settled in ~0.25 s (plant logs, 2026-12-24)
+SETTLE_S = 0.3
+#: how long a restarted node is watched after its first sample: room for a clean window
+#: (the platform stalled in bursts about every 2 s)
+RESTART_OBSERVE_S = 4.0
 
 
 @dataclass(frozen=True)
@@ -83,6 +90,37 @@ def _check(failures: list[str], ok: bool, text: str) -> None:
         failures.append(text)
 
 
+def _platform(m: dict[str, float], stalls: list[Interval]) -> None:
+    """The platform stalls the canaries saw during the scenario (count, total, longest)."""
+    m["platform_stalls"] = float(len(stalls))
+    m["platform_stalled_ms"] = sum(b - a for a, b in stalls) / 1e6
+    m["platform_stall_max_ms"] = max((b - a for a, b in stalls), default=0) / 1e6
+
+
+def _restart_windows(work: Path, m: dict[str, float], stalls: list[Interval],
+                     after: tuple[int, int], ref: tuple[int, int], ref_last: bool) -> None:
+    """Isolation over the first clean 1 s window in ``after`` (wall ns bounds) and over the
+    reference window: the last (``ref_last``) or first clean one in ``ref``; NaN where the
+    platform left no clean window.  Their starts (s after the bounds' starts) go into ``m``."""
+    s1, settle = round(1e9 * ISOLATION_WINDOW_S), round(1e9 * SETTLE_S)
+    w_after = clean_window(after[0], s1, after[1], stalls, settle)
+    w_ref = (last_clean_window(ref[1], s1, ref[0], stalls, settle) if ref_last
+             else clean_window(ref[0], s1, ref[1], stalls, settle))
+    windows = [(w, w + s1) for w in (w_after, w_ref) if w is not None]
+    values = iter(isolation_pct(work, windows))
+    m["isolation_after_restart_pct"] = next(values) if w_after is not None else math.nan
+    m["isolation_reference_pct"] = next(values) if w_ref is not None else math.nan
+    m["isolation_window_after_s"] = (w_after - after[0]) / 1e9 if w_after else math.nan
+    m["isolation_window_reference_s"] = (w_ref - ref[0]) / 1e9 if w_ref else math.nan
+
+
+def _rate(work: Path, a: int, b: int, stalls: list[Interval], node: str = "plant") -> float:
+    """Samples ``node`` logged in [a, b) wall ns outside platform stalls, per second the
+    platform ran (a sample stamped inside a stall was taken late, when it ran again)."""
+    n = plant_samples(work, a, b - 1, node, outside=stalls)
+    return n * 1e9 / max(1, (b - a) - stalled_ns(a, b, stalls))
+
+
 def _judge_restart(f: list[str], m: dict[str, float], what: str) -> None:
     """The restart acceptance: at most 5 % of the first 300 commands at full scale, and the
     isolation RECOVERY_S after the first command within ISOLATION_TOLERANCE_PCT of the
@@ -94,10 +132,12 @@ def _judge_restart(f: list[str], m: dict[str, float], what: str) -> None:
            f"{100 * frac:.1f} % of the first {RESTART_COMMANDS} commands after the {what} "
            f"restart at full scale (limit {100 * MAX_SATURATED_FRACTION:g} %)")
     after, ref = m["isolation_after_restart_pct"], m["isolation_reference_pct"]
+    w = m["isolation_window_after_s"]
     _check(f, after >= ref - ISOLATION_TOLERANCE_PCT,
-           f"isolation {after:.1f} % over [{RECOVERY_S:g}, {RECOVERY_S + ISOLATION_WINDOW_S:g}]"
-           f" s after the {what} restart, {ref:.1f} % in the reference window (tolerance "
-           f"{ISOLATION_TOLERANCE_PCT:g} points)")
+           f"isolation {after:.1f} % over [{w:.2f}, {w + ISOLATION_WINDOW_S:.2f}] s after the "
+           f"{what} restart, {ref:.1f} % in the reference window (tolerance "
+           f"{ISOLATION_TOLERANCE_PCT:g} points; NaN: every window held a platform stall, "
+           f"{m['platform_stalls']:.0f} seen)")
 
 
 def controller_stall(work: Path, domain_id: int, t_fault_s: float = 1.0,
@@ -231,8 +271,8 @@ def controller_killed(work: Path, domain_id: int, t_fault_s: float = 1.0) -> Sce
                           f"{1e3 * RAMP_S:g} ms ramp, ERROR, feedback continues", m, tuple(f))
 
 
-def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 2.5,
-                         restart_after_s: float = 0.5, after_s: float = 2.0
+def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 4.0,
+                         restart_after_s: float = 0.5, after_s: float = RESTART_OBSERVE_S
                          ) -> ScenarioResult:
     """SIGKILL the controller at ``t_fault_s`` (after the start-up transient), start a new
     controller process ``restart_after_s`` later while plant and ground emulator run on."""
@@ -260,9 +300,7 @@ def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 2.5,
     trip = logged_trip_after(work, t_kill) or trip
     wall_kill = wall_ns(t_kill)
     after, wall_first = logged_commands(work, wall_ns(t_restart))  # the new controller's
-    s1 = round(1e9 * ISOLATION_WINDOW_S)
-    w0 = (wall_first or 0) + round(1e9 * RECOVERY_S)
-    iso_ref, iso_after = isolation_pct(work, [(wall_kill - s1, wall_kill), (w0, w0 + s1)])
+    stalls = loop.platform_stalls
     m = {
         "safe_state_after_kill_ms": (trip.get("safe_at_ns", math.nan) - t_kill) / 1e6,
         "first_command_after_start_ms": ms(first, t_restart),
@@ -270,9 +308,14 @@ def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 2.5,
         "commands_after_restart": float(len(after)),
         "saturated_fraction_300_before_kill": saturated_fraction(before),
         "saturated_fraction_first_300": saturated_fraction(after[:RESTART_COMMANDS]),
-        "isolation_reference_pct": iso_ref,
-        "isolation_after_restart_pct": iso_after,
     }
+    _platform(m, stalls)
+    # after: from RECOVERY_S after the new controller's first command to the end of the
+    # watch; reference: the last clean second before the kill, 1 s or more into the run
+    first_wall = wall_first or 0
+    _restart_windows(work, m, stalls,
+                     (first_wall + round(1e9 * RECOVERY_S), first_wall + round(1e9 * after_s)),
+                     (wall_kill - round(1e9 * (t_fault_s - 1.0)), wall_kill), ref_last=True)
     f: list[str] = []
     _check(f, m["safe_state_after_kill_ms"] <= 1e3 * (TIMEOUT_S + RAMP_S) + 5 * PERIOD_MS,
            "the valve was not at 0 A within timeout + ramp after the kill")
@@ -282,9 +325,10 @@ def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 2.5,
         "controller_restarted", f"SIGKILL controller at t={t_fault_s:g} s, a new controller "
         f"process {restart_after_s:g} s later (plant and ground emulator run on)",
         f"<= {100 * MAX_SATURATED_FRACTION:g} % of its first {RESTART_COMMANDS} commands at "
-        f"full scale; isolation over [{RECOVERY_S:g}, {RECOVERY_S + ISOLATION_WINDOW_S:g}] s "
-        f"after its first command within {ISOLATION_TOLERANCE_PCT:g} points of the "
-        f"{ISOLATION_WINDOW_S:g} s before the kill", m, tuple(f))
+        f"full scale; isolation over the first {ISOLATION_WINDOW_S:g} s window from "
+        f"{RECOVERY_S:g} s after its first command within {ISOLATION_TOLERANCE_PCT:g} points of "
+        f"the last {ISOLATION_WINDOW_S:g} s before the kill (windows free of platform stalls)",
+        m, tuple(f))
 
 
 def _controller_rows(loop: Loop, since: int) -> list[tuple[int, int, dict[str, str]]]:
@@ -379,10 +423,12 @@ def ground_frozen(work: Path, domain_id: int, t_fault_s: float = 1.0,
 
 
 def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
-                 restart_after_s: float = 1.0, after_s: float = 3.2) -> ScenarioResult:
+                 restart_after_s: float = 1.0, after_s: float = RESTART_OBSERVE_S + 1.0
+                 ) -> ScenarioResult:
     """SIGKILL the plant; start a new one ``restart_after_s`` later.  Its isolation after the
     restart is judged against a later window of the same plant process (the killed one's log
-    is lost): [2.2, 3.2] s after its first sample, past any start-up transient."""
+    is lost): the last clean second up to ``after_s`` after its first sample, starting 2.2 s
+    or more after it (past any start-up transient)."""
     with running_loop(work, domain_id) as loop:
         time.sleep(t_fault_s)
         t_kill = time.monotonic_ns()
@@ -417,10 +463,7 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
     plant_log, _ = load_log(work / "plant.npz")  # the new plant's (the killed one wrote none)
     stamp0 = int(plant_log["stamp_ns"][0]) if plant_log["stamp_ns"].size else 0
     after, wall_first = logged_commands(work, stamp0)  # answering the new plant's samples
-    w0 = (wall_first or 0) + round(1e9 * RECOVERY_S)
-    s1 = round(1e9 * ISOLATION_WINDOW_S)
-    ref0 = stamp0 + round(1e9 * (after_s - ISOLATION_WINDOW_S))
-    iso_after, iso_ref = isolation_pct(work, [(w0, w0 + s1), (ref0, ref0 + s1)])
+    stalls = loop.platform_stalls
     m = {
         "controller_error_after_kill_ms": ms(t_err, t_kill),
         "feedback_lost_reported": float(lost),
@@ -432,9 +475,12 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
         "commands_after_restart": float(len(after)),
         "plant_dropped_commands": num(plant_diag, f"bad_messages{contract.VALVE_COMMANDS.name}")
         if f"bad_messages{contract.VALVE_COMMANDS.name}" in plant_diag else 0.0,
-        "isolation_after_restart_pct": iso_after,
-        "isolation_reference_pct": iso_ref,
     }
+    _platform(m, stalls)
+    first_wall = wall_first or 0
+    _restart_windows(work, m, stalls,
+                     (first_wall + round(1e9 * RECOVERY_S), stamp0 + round(1e9 * after_s)),
+                     (stamp0 + round(1e9 * 2.2), stamp0 + round(1e9 * after_s)), ref_last=True)
     f: list[str] = []
     _check(f, not math.isnan(m["controller_error_after_kill_ms"]), "no ERROR from controller")
     _check(f, m["feedback_lost_reported"] == 1.0, "feedback loss not reported")
@@ -447,9 +493,9 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
         "plant_killed", f"SIGKILL plant at t={t_fault_s:g} s, new plant {restart_after_s:g} s "
         "later", "controller reports ERROR, PID frozen (no wind-up); the new plant starts at "
         f"0 A; <= {100 * MAX_SATURATED_FRACTION:g} % of the first {RESTART_COMMANDS} commands "
-        f"at full scale; isolation over [{RECOVERY_S:g}, {RECOVERY_S + ISOLATION_WINDOW_S:g}]"
-        f" s after the first command within {ISOLATION_TOLERANCE_PCT:g} points of "
-        f"[{after_s - ISOLATION_WINDOW_S:g}, {after_s:g}] s", m, tuple(f))
+        f"at full scale; isolation over the first {ISOLATION_WINDOW_S:g} s window from "
+        f"{RECOVERY_S:g} s after the first command within {ISOLATION_TOLERANCE_PCT:g} points "
+        f"of the last in [2.2, {after_s:g}] s (windows free of platform stalls)", m, tuple(f))
 
 
 def bad_messages(work: Path, domain_id: int, t_fault_s: float = 1.0,
@@ -549,9 +595,10 @@ def recorder_killed(work: Path, domain_id: int, t_fault_s: float = 1.5) -> Scena
         rec.popen.wait()
         time.sleep(1.1)
         codes = loop.close()
-    s1 = 1_000_000_000  # plant samples in the second before and after the kill (its log)
-    rate_before = float(plant_samples(work, t_kill_wall - s1, t_kill_wall - 1))
-    rate_after = float(plant_samples(work, t_kill_wall, t_kill_wall + s1 - 1))
+    s1 = 1_000_000_000  # plant samples in the second before and after the kill (its log),
+    stalls = loop.platform_stalls  # per second the platform ran
+    rate_before = _rate(work, t_kill_wall - s1, t_kill_wall, stalls)
+    rate_after = _rate(work, t_kill_wall, t_kill_wall + s1, stalls)
     killed_code = codes.pop("recorder", 0)
     finalised = (bag / "metadata.yaml").exists()
     report = recover(bag)
@@ -579,6 +626,7 @@ def recorder_killed(work: Path, domain_id: int, t_fault_s: float = 1.5) -> Scena
     m.update({"lost_s_max": worst_s, "sequence_gaps": float(gaps),
               "plant_rate_before_kill_hz": rate_before,
               "plant_rate_after_kill_hz": rate_after})
+    _platform(m, stalls)
     limit_s = FLUSH_INTERVAL_S + LOSS_MARGIN_S
     f: list[str] = []
     _check(f, killed_code == -signal.SIGKILL, f"recorder exit {killed_code}, not SIGKILL")
@@ -617,10 +665,13 @@ def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioRes
             time.sleep(1.1)
             t_error = loop.obs.first_level("recorder", 2, t_full)
             codes = loop.close()
-        s1 = 1_000_000_000  # samples in the second before the fill and after the exit (logs)
-        rate_before = float(plant_samples(work, t_full_wall - s1, t_full_wall - 1))
-        rate_after = float(plant_samples(work, t_exit_wall, t_exit_wall + s1 - 1))
-        commands_after = plant_samples(work, t_exit_wall, t_exit_wall + s1 - 1, "controller")
+        # samples in the second before the fill and after the exit (logs), per second the
+        s1 = 1_000_000_000  # platform ran
+        stalls = loop.platform_stalls
+        before_w, after_w = (t_full_wall - s1, t_full_wall), (t_exit_wall, t_exit_wall + s1)
+        rate_before = _rate(work, *before_w, stalls)
+        rate_after = _rate(work, *after_w, stalls)
+        commands_after = _rate(work, *after_w, stalls, "controller")
         codes.pop("recorder", None)
         out = rec.output(20_000)
         stored = _STORED.search(out)
@@ -650,6 +701,7 @@ def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioRes
         "plant_rate_after_hz": rate_after,
         "commands_in_1_s_after": float(commands_after),
     }
+    _platform(m, stalls)
     f: list[str] = []
     _check(f, code == 1, f"recorder exit code {code} (expected 1)")
     _check(f, "ERROR" in out and "storage error" in out and "No space left" in out,
@@ -663,8 +715,8 @@ def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioRes
            f"recovered {report.messages} messages, the recorder said {on_disk} reached disk")
     _check(f, rate_after >= 0.95 * rate_before and rate_after >= 950,
            f"plant rate {rate_after:.1f} Hz after ({rate_before:.1f} Hz before)")
-    _check(f, commands_after >= 990, f"the controller computed {commands_after} commands in "
-           "the second after the recorder's exit")
+    _check(f, commands_after >= 990, f"the controller computed {commands_after:.0f} commands per "
+           "second (of the platform running) in the second after the recorder's exit")
     _check(f, all(c == 0 for c in codes.values()), f"exit codes {codes}")
     return ScenarioResult(
         "disk_full", f"fill the recorder's 4 MiB tmpfs {t_fault_s:g} s after it started "

@@ -22,6 +22,7 @@ from hydro_iso.bag import cdr
 from hydro_iso.config import config_dir
 from hydro_iso.runner import processes
 from hydro_iso.testing.evidence import LOOP_TOPICS, Observation
+from hydro_iso.testing.stalls import PlatformStalls
 
 PROBE_RT_PRIORITY = 20  # below the nodes' SCHED_FIFO 26-30 (nodes.spin.ROLE_RT_PRIORITY)
 STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of the loop's nodes before SIGTERM/SIGKILL
@@ -78,8 +79,15 @@ class Loop:
                          "--params-file", str(config_dir() / "controllers" / "tuned.yaml"),
                          "--params-file", str(overlay)]
         self.procs: dict[str, processes.NodeProcess] = {}
-        for name in ("ground_emulator", "controller", "plant"):
-            self.start(name)
+        # the whole machine's stalls, told apart from the loop's (testing.stalls)
+        self.platform = PlatformStalls()
+        self.platform_stalls: list[tuple[int, int]] = []
+        try:
+            for name in ("ground_emulator", "controller", "plant"):
+                self.start(name)
+        except BaseException:
+            self.close()
+            raise
 
     def start(self, name: str) -> processes.NodeProcess:
         p = processes.start(name, [*processes.executable(f"hydro_iso_{name}"), *self.ros_args],
@@ -154,6 +162,7 @@ class Loop:
     def close(self) -> dict[str, int]:
         # a clean stop (summary, log written) took 5-10 s at load 15-20: escalate later
         codes = processes.stop_all(list(self.procs.values()), int_timeout_s=STOP_TIMEOUT_S)
+        self.platform_stalls = self.platform.stop()
         self._stop.set()
         self._thread.join(timeout=5.0)
         self.executor.shutdown(timeout_sec=1.0)

@@ -54,8 +54,6 @@ def test_frozen_ground_sensor_is_reported(tmp_path: Path, domain_id: int) -> Non
     assert_ok(faults.ground_frozen(tmp_path, domain_id, frozen_s=0.6))
 
 
-#: acceptance set (``-m acceptance``): failed 3 of 3 in a targeted run on this VM at the end
-@pytest.mark.acceptance
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="judges the controller's reaction in ms and the resumed rate of a "
                           "realtime loop")
@@ -66,11 +64,9 @@ def test_plant_death_is_noticed_without_wind_up(tmp_path: Path, domain_id: int) 
     assert r.measured["saturated_fraction_first_300"] <= 0.05
 
 
-#: issue 9's acceptance figure for a controller restart: out of the default run (``-m acceptance``)
-#: because on this 2-core VM it fails 3 of 3 (isolation 44-50 % over [0.5, 1.5] s after the
-#: restart against 64-66 % before, or 11 % of the first commands at full scale); the scenario in
-#: ``hydro-iso faults`` reports the same verdict
-@pytest.mark.acceptance
+#: issue 9's acceptance figure for a controller restart.  Its isolation windows hold no platform
+#: stall (testing.stalls): before they did, it failed on this VM whenever the whole machine stopped
+#: for 20-30 ms inside one (3 of 3 in a targeted run, 3 of 5 `hydro-iso faults` runs)
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="judges the isolation over a 1 s window of a realtime loop")
 def test_controller_restart_starts_from_a_safe_command_and_isolates_again(
@@ -80,6 +76,9 @@ def test_controller_restart_starts_from_a_safe_command_and_isolates_again(
     m = r.measured
     assert m["saturated_fraction_first_300"] <= 0.05
     assert m["isolation_after_restart_pct"] >= m["isolation_reference_pct"] - 5.0
+    # the physics: offline, the same restart (restart-controller) gives 64.8-64.9 % from 0.5 s
+    # after the first command, the undisturbed loop 62.7-64.0 % in any 1 s window
+    assert 58.0 <= m["isolation_after_restart_pct"] <= 70.0
 
 
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
@@ -88,9 +87,6 @@ def test_bad_messages_are_dropped_and_the_loop_runs_on(tmp_path: Path, domain_id
     assert_ok(faults.bad_messages(tmp_path, domain_id, n=200))
 
 
-#: acceptance set (``-m acceptance``): failed 3 of 3 in the last fresh-clone run on this VM (the
-#: killed recorder's bag held no /joint_states at all: 'lost inf s'), passed in a targeted run
-@pytest.mark.acceptance
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="judges the loss in seconds and the plant rate of a realtime loop")
 def test_recorder_killed_loses_at_most_one_flush_interval(tmp_path: Path) -> None:
@@ -100,9 +96,6 @@ def test_recorder_killed_loses_at_most_one_flush_interval(tmp_path: Path) -> Non
     assert r.measured["sequence_gaps"] == 0
 
 
-#: acceptance set (``-m acceptance``): failed 3 of 3 in the last fresh-clone run on this VM
-#: (recorder 2.7 s to stop, 973 commands in the second after its exit), passed in the two before
-@pytest.mark.acceptance
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="judges the time to stop and the plant rate of a realtime loop")
 def test_disk_full_stops_the_recorder_and_the_loop_runs_on(tmp_path: Path) -> None:
