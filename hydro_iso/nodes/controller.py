@@ -62,12 +62,12 @@ from hydro_iso.core.params import (
 )
 from hydro_iso.core.watchdog import Rejections
 from hydro_iso.nodes import convert, qos, wire
-from hydro_iso.nodes.guard import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, InputGuard
+from hydro_iso.nodes.guard import DIAG_PERIOD_S, InputGuard
 from hydro_iso.nodes.modes import check_mode
 from hydro_iso.nodes.params import SchemaNode
 from hydro_iso.nodes.runlog import CONTROLLER_COLUMNS, SampleLog
 from hydro_iso.nodes.spin import run_node
-from hydro_iso.nodes.timing import PeriodStats, steady_clock, timing_status
+from hydro_iso.nodes.timing import PeriodStats, quantiles, steady_clock, timing_status
 
 
 class Controller(InputGuard, SchemaNode):
@@ -247,6 +247,7 @@ class Controller(InputGuard, SchemaNode):
             self._publish_command(j.stamp_ns, current, t0)
         if self.core.events:
             self._log_events()
+        self._diagnostics_slack()  # the command is out: ~1 ms until the next sample
 
     def _log_events(self) -> None:
         log = self.get_logger()
@@ -265,10 +266,7 @@ class Controller(InputGuard, SchemaNode):
         self.core.check(time.time_ns())
         if self.core.events:
             self._log_events()
-        since = time.monotonic() - self._diag_last
-        if since >= DIAG_PERIOD_S or (self._diag_due and since >= DIAG_MIN_SPACING_S):
-            self._diag_due = False
-            self._publish_diagnostics()
+        self._diagnostics_due(slack=not self.core.feedback_sup.lost and self.samples > 0)
 
     def _drain(self) -> None:
         """Lockstep: process pending feedback samples in stamp order while their ground
@@ -322,9 +320,9 @@ class Controller(InputGuard, SchemaNode):
             "command_restarts": str(counts.restarts),
             "command_range_restarts": str(counts.range_restarts),
             "stale_feedback": str(counts.stale_feedback),
-            "compute_p50_us": f"{np.percentile(comp, 50):.1f}",
-            "compute_p99_us": f"{np.percentile(comp, 99):.1f}",
-            "compute_max_us": f"{comp.max():.1f}",
+            **dict(zip(("compute_p50_us", "compute_p99_us", "compute_max_us"),
+                       (f"{v:.1f}" for v in quantiles(comp, (50.0, 99.0, 100.0))),
+                       strict=True)),
         }
         status = timing_status(f"{self.get_name()}: PID controller", "controller", snap,
                                self.rate_hz, extra)

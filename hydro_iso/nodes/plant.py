@@ -83,7 +83,7 @@ from hydro_iso.core.params import LoopParams, PlantNodeParams, PlantParams, chec
 from hydro_iso.core.plant import GROUND_AT_REST, GroundSample, PlantOutput, PlantState, make_plant
 from hydro_iso.core.watchdog import CommandHold, Rejections
 from hydro_iso.nodes import convert, qos, wire
-from hydro_iso.nodes.guard import DIAG_MIN_SPACING_S, DIAG_PERIOD_S, InputGuard
+from hydro_iso.nodes.guard import InputGuard
 from hydro_iso.nodes.modes import check_mode
 from hydro_iso.nodes.params import NodeParameterError, SchemaLifecycleNode
 from hydro_iso.nodes.runlog import PLANT_COLUMNS, SampleLog
@@ -91,6 +91,7 @@ from hydro_iso.nodes.spin import run_node
 from hydro_iso.nodes.timing import (
     DeadlineLoop,
     PeriodStats,
+    quantiles,
     steady_clock,
     timing_status,
     wall_offset_ns,
@@ -352,6 +353,7 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
                     if self.keep_log:  # kept per sample only for the log
                         self._latency_ns.setdefault(row, latency)
                 self._latency_window.append(latency / 1e3)
+        self._diagnostics_slack()  # the sample's command is in: ~1 ms until the next
 
     def _on_ground(self, msg: bytes) -> None:
         if self.ground_input == "none":
@@ -587,8 +589,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
             "watchdog_safe_at_ns": str(self.hold.safe_at_ns or 0),
             "watchdog_resumed_at_ns": str(self.hold.resumed_at_ns or 0),
             "watchdog_resume_step_a": f"{self.hold.resume_step_a:.6g}",
-            "e2e_latency_p50_us": f"{np.percentile(lat, 50):.1f}",
-            "e2e_latency_p99_us": f"{np.percentile(lat, 99):.1f}",
+            **dict(zip(("e2e_latency_p50_us", "e2e_latency_p99_us"),
+                       (f"{v:.1f}" for v in quantiles(lat, (50.0, 99.0))), strict=True)),
             "watchdog_tripped": str(self.hold.tripped), "watchdog_trips": str(self.hold.trips),
             "ground_on_time": str(self.ground_on_time),
             "end_stop": str(bool(self.out is not None and self.out.at_end_stop)),
@@ -626,10 +628,8 @@ class PlantNode(InputGuard, SchemaLifecycleNode):
         lifecycle state or the bad-message count changes."""
         if self.mode == "lockstep" and self._entities:
             self._check_recorder()
-        since = time.monotonic() - self._diag_last
-        if since >= DIAG_PERIOD_S or (self._diag_due and since >= DIAG_MIN_SPACING_S):
-            self._diag_due = False
-            self._publish_diagnostics()
+        self._diagnostics_due(slack=self._loop is not None and self.k >= 0
+                              and self.lifecycle == "active" and not self.hold.tripped)
 
     @property
     def finished(self) -> bool:

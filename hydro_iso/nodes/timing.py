@@ -30,7 +30,7 @@ import sys
 import threading
 import time
 from array import array
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -97,21 +97,44 @@ class Histogram:
 
     def percentile_us(self, q: float) -> float:
         """The ``q`` percentile (0-100) [us]; NaN if empty."""
+        return self.percentiles_us((q,))[0]
+
+    def percentiles_us(self, qs: tuple[float, ...]) -> list[float]:
+        """The percentiles ``qs`` (0-100) [us] from one cumulative sum; NaN if empty."""
         if self.count == 0:
-            return math.nan
+            return [math.nan] * len(qs)
         cum = np.cumsum(np.frombuffer(self.counts, dtype=np.int64))
-        i = int(np.searchsorted(cum, math.ceil(q / 100.0 * self.count)))
-        if i >= self.n_bins - 1:
-            return self.max_ns / 1e3
-        return min((i + 1) * self.bin_ns, self.max_ns) / 1e3
+        out = []
+        for q in qs:
+            i = int(np.searchsorted(cum, math.ceil(q / 100.0 * self.count)))
+            out.append(self.max_ns / 1e3 if i >= self.n_bins - 1
+                       else min((i + 1) * self.bin_ns, self.max_ns) / 1e3)
+        return out
 
     def summary(self) -> dict[str, float]:
         """min, mean, p50, p99, max [us] (NaN if empty)."""
         if self.count == 0:
             return dict.fromkeys(("min", "mean", "p50", "p99", "max"), math.nan)
+        p50, p99 = self.percentiles_us((50.0, 99.0))
         return {"min": self.min_ns / 1e3, "mean": self.sum_ns / self.count / 1e3,
-                "p50": self.percentile_us(50), "p99": self.percentile_us(99),
-                "max": self.max_ns / 1e3}
+                "p50": p50, "p99": p99, "max": self.max_ns / 1e3}
+
+
+def quantiles(values: np.ndarray | Sequence[float], qs: tuple[float, ...]) -> list[float]:
+    """``np.percentile(values, q)`` for each q (0-100, linear interpolation) from one sort:
+    a tenth of the cost of separate calls on a 1000-value window (the diagnostics run
+    between two samples of the loop); NaN if empty."""
+    v = np.sort(np.asarray(values, dtype=float))
+    n = v.size
+    if n == 0:
+        return [math.nan] * len(qs)
+    out = []
+    for q in qs:
+        pos = q / 100.0 * (n - 1)
+        lo = int(pos)
+        hi = min(lo + 1, n - 1)
+        out.append(float(v[lo] + (v[hi] - v[lo]) * (pos - lo)))
+    return out
 
 
 @dataclass(frozen=True)
@@ -243,10 +266,10 @@ class PeriodStats:
         rate = (n - 1) / ((last - first) / 1e9) if first is not None and last > first else 0.0
         minflt, majflt = _faults(resource.RUSAGE_SELF)
         f0 = faults0 or (minflt, majflt)
+        late50, late99, late100 = quantiles(late, (50.0, 99.0, 100.0))
+        jit50, jit99, jit100 = quantiles(jit, (50.0, 99.0, 100.0))
         return TimingSnapshot(
-            n, rate, float(np.percentile(late, 50)), float(np.percentile(late, 99)),
-            float(late.max()), float(np.percentile(jit, 50)), float(np.percentile(jit, 99)),
-            float(jit.max()), self.overruns, self.skipped,
+            n, rate, late50, late99, late100, jit50, jit99, jit100, self.overruns, self.skipped,
             wakeup_min_us=wake["min"], wakeup_mean_us=wake["mean"], wakeup_p50_us=wake["p50"],
             wakeup_p99_us=wake["p99"], wakeup_max_us=wake["max"],
             period_min_us=per["min"], period_mean_us=per["mean"], period_p99_us=per["p99"],

@@ -64,3 +64,19 @@ def test_period_stats_do_not_grow_per_cycle() -> None:
     grown = tracemalloc.get_traced_memory()[0] - before
     tracemalloc.stop()
     assert grown < 10_000, f"{grown} bytes after 50 000 cycles"
+
+
+def test_quantiles_equal_numpy_percentile() -> None:
+    from hydro_iso.nodes.timing import quantiles
+
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 3, 10, 999, 1000):
+        v = rng.normal(size=n) * 1e3
+        qs = (0.0, 1.0, 50.0, 99.0, 99.9, 100.0)
+        assert quantiles(v, qs) == pytest.approx([float(np.percentile(v, q)) for q in qs],
+                                                 rel=1e-12, abs=1e-9)
+    assert all(math.isnan(x) for x in quantiles([], (50.0, 99.0)))
+    h = Histogram()
+    for v in (1000, 2000, 3000):
+        h.add(v)
+    assert h.percentiles_us((50.0, 99.0)) == [h.percentile_us(50.0), h.percentile_us(99.0)]
