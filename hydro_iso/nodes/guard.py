@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 from hydro_iso.core.watchdog import Rejections
@@ -27,18 +28,22 @@ class InputGuard:
     _diag_due: bool
     _diag_last: float  # time.monotonic() of the latest report (set by _publish_diagnostics)
     _diag_slack_since: float | None = None
+    _diag_change_last = -math.inf  # time.monotonic() of the latest report of a change
 
     def _publish_diagnostics(self) -> None:
         raise NotImplementedError
 
     def _diagnostics_due(self, slack: bool) -> None:
-        """Timer: a change is reported at once (at most every DIAG_MIN_SPACING_S); the periodic
+        """Timer: a change is reported at once (at most every DIAG_MIN_SPACING_S, however
+        recent the periodic report: a dead peer's ERROR must not wait behind it); the periodic
         report, with ``slack`` (a realtime loop running), in the loop's next slack
         (:meth:`_diagnostics_slack`) or DIAG_SLACK_WAIT_S later, else at once."""
         now = time.monotonic()
         since = now - self._diag_last
-        if (self._diag_due and since >= DIAG_MIN_SPACING_S) or (since >= DIAG_PERIOD_S
-                                                                  and not slack):
+        if self._diag_due and now - self._diag_change_last >= DIAG_MIN_SPACING_S:
+            self._diag_change_last = now
+            self._send_diagnostics()
+        elif since >= DIAG_PERIOD_S and not slack:
             self._send_diagnostics()
         elif since >= DIAG_PERIOD_S:
             if self._diag_slack_since is None:

@@ -65,12 +65,16 @@ def test_periodic_report_goes_out_without_a_loop() -> None:
 
 
 def test_a_change_is_reported_at_once() -> None:
-    n = _Node()
-    _age(n, guard.DIAG_MIN_SPACING_S)
+    n = _Node()  # a periodic report just went out: the change does not wait behind it
     n._reject("/valve/commands", "NaN")
     n._diagnostics_due(slack=True)
     assert len(n.published) == 1 and not n._diag_due
     n._reject("/valve/commands", "NaN")  # the second since the report: no new request
-    _age(n, 0.0)
     n._diagnostics_due(slack=True)
     assert len(n.published) == 1
+    n._diag_due = True  # another change within DIAG_MIN_SPACING_S of the first: held back
+    n._diagnostics_due(slack=True)
+    assert len(n.published) == 1 and n._diag_due
+    n._diag_change_last -= guard.DIAG_MIN_SPACING_S
+    n._diagnostics_due(slack=True)
+    assert len(n.published) == 2 and not n._diag_due
