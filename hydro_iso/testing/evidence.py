@@ -168,9 +168,11 @@ def isolation_pct(work: Path, windows_wall_ns: list[tuple[int, int]]) -> list[fl
     return out
 
 
-def logged_commands(work: Path, from_wall_ns: int) -> tuple[list[float], int | None]:
+def logged_commands(work: Path, from_wall_ns: int, outside: Sequence[tuple[int, int]] = ()
+                    ) -> tuple[list[float], int | None]:
     """(valve currents [A] the controller computed for the samples stamped at or after
-    ``from_wall_ns``, in order; the stamp of the first) from its log (lossless, unlike the
+    ``from_wall_ns``, in order, leaving out those stamped inside an ``outside`` interval
+    [a, b); the stamp of the first, whatever ``outside``) from its log (lossless, unlike the
     probe's KEEP_LAST 1 subscription on a loaded machine)."""
     from hydro_iso.nodes.runlog import load_log
 
@@ -180,7 +182,10 @@ def logged_commands(work: Path, from_wall_ns: int) -> tuple[list[float], int | N
     log, _ = load_log(path)
     keep = log["stamp_ns"] >= from_wall_ns
     stamps = log["stamp_ns"][keep]
-    return log["current_a"][keep].tolist(), (int(stamps[0]) if stamps.size else None)
+    first = int(stamps[0]) if stamps.size else None
+    for a, b in outside:
+        keep &= (log["stamp_ns"] < a) | (log["stamp_ns"] >= b)
+    return log["current_a"][keep].tolist(), first
 
 
 def delivery(work: Path, from_wall_ns: int, to_wall_ns: int) -> tuple[float, float, float]:

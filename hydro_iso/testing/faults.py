@@ -114,6 +114,12 @@ def _restart_windows(work: Path, m: dict[str, float], stalls: list[Interval],
     m["isolation_window_reference_s"] = (w_ref - ref[0]) / 1e9 if w_ref else math.nan
 
 
+def _settling(stalls: list[Interval]) -> list[Interval]:
+    """The platform stalls with the loop's SETTLE_S after each (its commands then answer a
+    disturbance the platform made, not the scenario's fault)."""
+    return [(a, b + round(1e9 * SETTLE_S)) for a, b in stalls]
+
+
 def _rate(work: Path, a: int, b: int, stalls: list[Interval], node: str = "plant") -> float:
     """Samples ``node`` logged in [a, b) wall ns outside platform stalls, per second the
     platform ran (a sample stamped inside a stall was taken late, when it ran again)."""
@@ -299,13 +305,15 @@ def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 4.0,
         codes = loop.close()
     trip = logged_trip_after(work, t_kill) or trip
     wall_kill = wall_ns(t_kill)
-    after, wall_first = logged_commands(work, wall_ns(t_restart))  # the new controller's
     stalls = loop.platform_stalls
+    every, wall_first = logged_commands(work, wall_ns(t_restart))  # the new controller's,
+    after, _ = logged_commands(work, wall_ns(t_restart), _settling(stalls))  # judged outside
+    # platform stalls (a 30 ms stop of the machine saturates a few commands of any loop)
     m = {
         "safe_state_after_kill_ms": (trip.get("safe_at_ns", math.nan) - t_kill) / 1e6,
         "first_command_after_start_ms": ms(first, t_restart),
-        "first_command_after_restart_a": after[0] if after else math.nan,
-        "commands_after_restart": float(len(after)),
+        "first_command_after_restart_a": every[0] if every else math.nan,
+        "commands_after_restart": float(len(every)),
         "saturated_fraction_300_before_kill": saturated_fraction(before),
         "saturated_fraction_first_300": saturated_fraction(after[:RESTART_COMMANDS]),
     }
@@ -462,17 +470,18 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
 
     plant_log, _ = load_log(work / "plant.npz")  # the new plant's (the killed one wrote none)
     stamp0 = int(plant_log["stamp_ns"][0]) if plant_log["stamp_ns"].size else 0
-    after, wall_first = logged_commands(work, stamp0)  # answering the new plant's samples
     stalls = loop.platform_stalls
+    every, wall_first = logged_commands(work, stamp0)  # answering the new plant's samples,
+    after, _ = logged_commands(work, stamp0, _settling(stalls))  # judged outside stalls
     m = {
         "controller_error_after_kill_ms": ms(t_err, t_kill),
         "feedback_lost_reported": float(lost),
         "controller_sample_counts_while_dead": float(len(samples_during)),
         "first_feedback_after_start_ms": ms(first_fb, t_restart),
-        "first_command_after_restart_a": after[0] if after else math.nan,
+        "first_command_after_restart_a": every[0] if every else math.nan,
         "saturated_fraction_300_before_kill": saturated_fraction(before),
         "saturated_fraction_first_300": saturated_fraction(after[:RESTART_COMMANDS]),
-        "commands_after_restart": float(len(after)),
+        "commands_after_restart": float(len(every)),
         "plant_dropped_commands": num(plant_diag, f"bad_messages{contract.VALVE_COMMANDS.name}")
         if f"bad_messages{contract.VALVE_COMMANDS.name}" in plant_diag else 0.0,
     }
