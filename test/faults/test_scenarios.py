@@ -64,9 +64,13 @@ def test_plant_death_is_noticed_without_wind_up(tmp_path: Path, domain_id: int) 
     assert r.measured["saturated_fraction_first_300"] <= 0.05
 
 
-#: issue 9's acceptance figure for a controller restart.  Its isolation windows hold no platform
-#: stall (testing.stalls): before they did, it failed on this VM whenever the whole machine stopped
-#: for 20-30 ms inside one (3 of 3 in a targeted run, 3 of 5 `hydro-iso faults` runs)
+#: issue 9's acceptance figure for a controller restart.  Its windows hold no platform stall
+#: (testing.stalls): before, it failed on this VM whenever the whole machine stopped for 20-30 ms
+#: inside one (3 of 3 in a targeted run, 3 of 5 `hydro-iso faults` runs).  Passed 10 of 11
+#: targeted runs since and every `hydro-iso faults` run, but inside the full suite's fresh-clone
+#: CI it reran in 2 of 3 runs (cause not found, 2026-12-24): in the acceptance set (``-m
+#: acceptance``) until it is
+@pytest.mark.acceptance
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="judges the isolation over a 1 s window of a realtime loop")
 def test_controller_restart_starts_from_a_safe_command_and_isolates_again(
