@@ -168,24 +168,29 @@ def isolation_pct(work: Path, windows_wall_ns: list[tuple[int, int]]) -> list[fl
     return out
 
 
-def logged_commands(work: Path, from_wall_ns: int, outside: Sequence[tuple[int, int]] = ()
-                    ) -> tuple[list[float], int | None]:
+def outside(stamps: Any, intervals: Sequence[tuple[int, int]]) -> Any:
+    """Mask of the ``stamps`` (wall ns) that lie in none of ``intervals`` [a, b)."""
+    import numpy as np
+
+    stamps = np.asarray(stamps, dtype=np.int64)
+    keep = np.ones(stamps.shape, dtype=bool)
+    for a, b in intervals:
+        keep &= (stamps < a) | (stamps >= b)
+    return keep
+
+
+def logged_commands(work: Path, from_wall_ns: int) -> tuple[list[float], list[int]]:
     """(valve currents [A] the controller computed for the samples stamped at or after
-    ``from_wall_ns``, in order, leaving out those stamped inside an ``outside`` interval
-    [a, b); the stamp of the first, whatever ``outside``) from its log (lossless, unlike the
+    ``from_wall_ns``, in order; their stamps [wall ns]) from its log (lossless, unlike the
     probe's KEEP_LAST 1 subscription on a loaded machine)."""
     from hydro_iso.nodes.runlog import load_log
 
     path = work / "controller.npz"
     if not path.exists():
-        return [], None
+        return [], []
     log, _ = load_log(path)
     keep = log["stamp_ns"] >= from_wall_ns
-    stamps = log["stamp_ns"][keep]
-    first = int(stamps[0]) if stamps.size else None
-    for a, b in outside:
-        keep &= (log["stamp_ns"] < a) | (log["stamp_ns"] >= b)
-    return log["current_a"][keep].tolist(), first
+    return log["current_a"][keep].tolist(), log["stamp_ns"][keep].tolist()
 
 
 def delivery(work: Path, from_wall_ns: int, to_wall_ns: int) -> tuple[float, float, float]:
@@ -225,14 +230,11 @@ def bag_per_topic(bag: Path) -> dict[str, tuple[int, int, int, int]]:
 
 
 def plant_samples(work: Path, from_ns: int, to_ns: int, node: str = "plant",
-                  outside: Sequence[tuple[int, int]] = ()) -> int:
+                  excluded: Sequence[tuple[int, int]] = ()) -> int:
     """Samples the plant (or controller) logged with stamps in [from_ns, to_ns] (wall ns),
-    not counting those stamped inside an ``outside`` interval [a, b)."""
+    not counting those stamped inside an ``excluded`` interval [a, b)."""
     from hydro_iso.nodes.runlog import load_log
 
     log, _ = load_log(work / f"{node}.npz")
     stamps = log["stamp_ns"]
-    keep = (stamps >= from_ns) & (stamps <= to_ns)
-    for a, b in outside:
-        keep &= (stamps < a) | (stamps >= b)
-    return int(keep.sum())
+    return int(((stamps >= from_ns) & (stamps <= to_ns) & outside(stamps, excluded)).sum())

@@ -39,6 +39,7 @@ from hydro_iso.testing.evidence import (
     logged_trip_after,
     ms,
     num,
+    outside,
     plant_samples,
     resumed_after,
     saturated_fraction,
@@ -120,10 +121,21 @@ def _settling(stalls: list[Interval]) -> list[Interval]:
     return [(a, b + round(1e9 * SETTLE_S)) for a, b in stalls]
 
 
+def _restart_commands(work: Path, from_wall_ns: int, stalls: list[Interval]
+                      ) -> tuple[list[float], list[float], int | None]:
+    """The restarted loop's commands from its log: every one (in order), those judged (outside
+    platform stalls and their settling: a 30 ms stop of the machine saturates a few commands
+    of any loop), and the stamp of the first."""
+    every, stamps = logged_commands(work, from_wall_ns)
+    keep = outside(stamps, _settling(stalls))
+    return every, [c for c, k in zip(every, keep, strict=True) if k], \
+        (stamps[0] if stamps else None)
+
+
 def _rate(work: Path, a: int, b: int, stalls: list[Interval], node: str = "plant") -> float:
     """Samples ``node`` logged in [a, b) wall ns outside platform stalls, per second the
     platform ran (a sample stamped inside a stall was taken late, when it ran again)."""
-    n = plant_samples(work, a, b - 1, node, outside=stalls)
+    n = plant_samples(work, a, b - 1, node, excluded=stalls)
     return n * 1e9 / max(1, (b - a) - stalled_ns(a, b, stalls))
 
 
@@ -306,9 +318,7 @@ def controller_restarted(work: Path, domain_id: int, t_fault_s: float = 4.0,
     trip = logged_trip_after(work, t_kill) or trip
     wall_kill = wall_ns(t_kill)
     stalls = loop.platform_stalls
-    every, wall_first = logged_commands(work, wall_ns(t_restart))  # the new controller's,
-    after, _ = logged_commands(work, wall_ns(t_restart), _settling(stalls))  # judged outside
-    # platform stalls (a 30 ms stop of the machine saturates a few commands of any loop)
+    every, after, wall_first = _restart_commands(work, wall_ns(t_restart), stalls)
     m = {
         "safe_state_after_kill_ms": (trip.get("safe_at_ns", math.nan) - t_kill) / 1e6,
         "first_command_after_start_ms": ms(first, t_restart),
@@ -471,8 +481,7 @@ def plant_killed(work: Path, domain_id: int, t_fault_s: float = 1.0,
     plant_log, _ = load_log(work / "plant.npz")  # the new plant's (the killed one wrote none)
     stamp0 = int(plant_log["stamp_ns"][0]) if plant_log["stamp_ns"].size else 0
     stalls = loop.platform_stalls
-    every, wall_first = logged_commands(work, stamp0)  # answering the new plant's samples,
-    after, _ = logged_commands(work, stamp0, _settling(stalls))  # judged outside stalls
+    every, after, wall_first = _restart_commands(work, stamp0, stalls)  # answering its samples
     m = {
         "controller_error_after_kill_ms": ms(t_err, t_kill),
         "feedback_lost_reported": float(lost),

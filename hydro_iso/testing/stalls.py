@@ -23,7 +23,6 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from contextlib import suppress
 
 CANARY_RT_PRIORITY = 40  # above the loop's SCHED_FIFO 20-31 (nodes.spin.ROLE_RT_PRIORITY)
 PERIOD_NS = 1_000_000
@@ -39,7 +38,11 @@ def canary(cpu: int, priority: int, late_ns: int = LATE_NS) -> None:
     import threading
 
     os.sched_setaffinity(0, {cpu})
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as err:  # first line: why it cannot run (the parent reads it)
+        print(f"no SCHED_FIFO ({err}): canaries not run", flush=True)
+        return
     stop = threading.Event()
 
     def watch_stdin() -> None:  # the parent closes stdin (or dies): stop
@@ -133,14 +136,6 @@ class PlatformStalls:
         if len(self.cpus) < 2:
             self.reason = "one CPU: a late canary cannot tell the platform from the loop"
             return
-        try:  # the canaries need SCHED_FIFO; test it here, in this (normal) process
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(CANARY_RT_PRIORITY))
-        except (OSError, AttributeError) as err:
-            self.reason = f"no SCHED_FIFO ({err}): canaries not run"
-            return
-        finally:
-            with suppress(OSError):
-                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         code = "from hydro_iso.testing.stalls import canary; import sys; " \
                "canary(int(sys.argv[1]), int(sys.argv[2]))"
         for cpu in self.cpus:
@@ -149,8 +144,9 @@ class PlatformStalls:
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True))
         for p in self._procs:
             assert p.stdout is not None
-            if p.stdout.readline().strip() != "ready":
-                self.reason = f"a canary did not start (exit {p.poll()})"
+            first = p.stdout.readline().strip()
+            if first != "ready":
+                self.reason = first or f"a canary did not start (exit {p.poll()})"
 
     @property
     def running(self) -> bool:
