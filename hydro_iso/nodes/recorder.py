@@ -25,8 +25,8 @@ Dropped messages are counted from gaps in the publication sequence numbers of to
 single publisher (DDS does not report KEEP_LAST overwrites).
 
 A storage error (disk full, file too large, I/O error) ends the recording: the take thread
-logs it (ERROR), publishes an ERROR status on ``/diagnostics`` (and waits up to 0.2 s for it
-to be acknowledged), releases the bag file without finalising it (that needs the missing
+logs it (ERROR), publishes an ERROR status on ``/diagnostics``, ends its subscriptions (see
+``_unsubscribe``), waits up to 0.2 s for the status to be acknowledged, releases the bag file without finalising it (that needs the missing
 space) and the process exits with code 1 and a final line saying how many messages reached the
 disk (everything up to the last complete flush), how many were lost and how to recover.
 """
@@ -73,6 +73,7 @@ except ImportError:  # pragma: no cover - other rclpy builds
     RCLError = RuntimeError
 
 CLOCK_TOPIC = "/clock"
+ERROR_ACK_WAIT_S = 0.2  # after a storage error: how long the ERROR status waits for readers
 
 
 @dataclass(frozen=True)
@@ -146,6 +147,7 @@ class RecorderNode(Node):
         self._writer = BagWriter(config.bag_dir, config.writer)
         self._group = _NotByExecutors()
         self._recorded: dict[str, _Recorded] = {}
+        self._unsubscribed = False  # after the last drain or a storage error (_unsubscribe)
         self._skipped: set[str] = {contract.RECORDER_PROGRESS.name}  # our own flow control
         # lockstep flow control: the newest /clock written, told to the plant (see the module doc)
         self._progress_pub = self.create_publisher(
@@ -232,6 +234,7 @@ class RecorderNode(Node):
                         next_diag = now + cfg.diagnostics_period_s
                     time.sleep(cfg.poll_period_s)
             self._drain(self._stop_ns)
+            self._unsubscribe()  # nothing queues up behind the bag's finishing writes
         except (RCLError, InvalidHandle) as err:
             if self.context.ok():
                 self.error = f"ROS error while recording: {err}"
@@ -266,7 +269,29 @@ class RecorderNode(Node):
         self.get_logger().error(self.error)
         if self._diag_pub is not None:
             self._publish_diagnostics()
-            self._diag_pub.wait_for_all_acked(Duration(seconds=0.2))
+        self._unsubscribe()  # first: the wait below lasted its full 0.2 s in 7 of 7 runs
+        if self._diag_pub is not None:
+            self._diag_pub.wait_for_all_acked(Duration(seconds=ERROR_ACK_WAIT_S))
+
+    def _unsubscribe(self) -> None:
+        """End the recording's subscriptions (after the last drain, or a storage error), taking
+        and discarding what they still hold.
+
+        A reader nobody takes from grows, and Fast DDS scans a reader's history linearly for
+        every message it receives (docs/realtime.md), so the recorder's receive thread, below
+        the loop on a busy CPU, fell ever further behind its socket.  With the subscriptions
+        left to the node's destruction, 5 of 18 full-disk scenario runs (2026-12-24) had a
+        recorder still alive 10 s after the disk filled: its main thread blocked destroying the
+        node while the receive thread, at ~22 % of a CPU, worked through the backlog."""
+        if self._unsubscribed:
+            return
+        self._unsubscribed = True
+        for rec in list(self._recorded.values()):
+            handle, msg_type = rec.sub.handle, rec.msg_type
+            with handle:
+                while handle.take_message(msg_type, True) is not None:
+                    pass
+            self.destroy_subscription(rec.sub)
 
     def _drain(self, until_ns: int | None = None) -> int:
         """Take and write every queued message of every subscription; returns the count.  With
@@ -411,38 +436,39 @@ class RecorderNode(Node):
 def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
     """Record until SIGINT/SIGTERM, then finalise the bag; returns a process exit code.
 
-    The calling thread (and so the middleware's threads created after it) runs SCHED_FIFO at
-    the recorder's role priority, below the loop nodes (:data:`~hydro_iso.nodes.spin.
+    The entry point of a recorder process (``hydro_iso_recorder``, ``hydro-iso record``): the
+    calling thread (and so the middleware's threads created after it) runs SCHED_FIFO at the
+    recorder's role priority, below the loop nodes (:data:`~hydro_iso.nodes.spin.
     ROLE_RT_PRIORITY`), where permitted, and then on the first CPU, off the plant's
-    (:func:`~hydro_iso.nodes.spin.role_cpus`), which it reports on stderr; both are restored on
-    return (``hydro-iso record`` may run inside another
-    program, e.g. a test process, whose later children would inherit them)."""
+    (:func:`~hydro_iso.nodes.spin.role_cpus`), which it reports on stderr.  The process keeps
+    both until it exits: restored to normal scheduling before Python's and Fast DDS's teardown
+    (~0.2 s on an idle machine), the exit waited behind the loop's SCHED_FIFO threads; from the
+    ERROR status to the exit of the full-disk scenario's recorder took 0.62-1.45 s so, against
+    0.56-1.15 s kept (4 alternating pairs on this 2-core VM, 2026-12-24)."""
     from hydro_iso.nodes.spin import (
         choose_recorder_transports,
         default_rt_priority,
         role_cpus,
         set_realtime_priority,
-        thread_scheduling_kept,
     )
 
     transports = choose_recorder_transports(os.environ)
     if transports is not None:
         print(f"hydro-iso record: transports {transports}", file=sys.stderr)
     priority = default_rt_priority("recorder")
-    with thread_scheduling_kept():
-        allowed = frozenset(os.sched_getaffinity(0))
-        problem = set_realtime_priority(priority) if priority > 0 else None
-        if problem is not None:
-            print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
-        # off the plant's CPU, below the loop (spin.role_cpus); a narrower affinity is kept
-        fifo = priority > 0 and problem is None
-        cpus = role_cpus("recorder", allowed, fifo)
-        if cpus is not None:  # this thread, and the threads it starts from now on
-            os.sched_setaffinity(0, cpus)
-        placed = cpus if cpus is not None else allowed
-        print(f"hydro-iso record: {f'SCHED_FIFO {priority}' if fifo else 'normal scheduling'}, "
-              f"CPUs {','.join(map(str, sorted(placed)))}", file=sys.stderr)
-        return _record(config, ros_args)
+    allowed = frozenset(os.sched_getaffinity(0))
+    problem = set_realtime_priority(priority) if priority > 0 else None
+    if problem is not None:
+        print(f"hydro-iso record: warning: {problem}; normal scheduling", file=sys.stderr)
+    # off the plant's CPU, below the loop (spin.role_cpus); a narrower affinity is kept
+    fifo = priority > 0 and problem is None
+    cpus = role_cpus("recorder", allowed, fifo)
+    if cpus is not None:  # this thread, and the threads it starts from now on
+        os.sched_setaffinity(0, cpus)
+    placed = cpus if cpus is not None else allowed
+    print(f"hydro-iso record: {f'SCHED_FIFO {priority}' if fifo else 'normal scheduling'}, "
+          f"CPUs {','.join(map(str, sorted(placed)))}", file=sys.stderr)
+    return _record(config, ros_args)
 
 
 def _record(config: RecorderConfig, ros_args: Sequence[str] | None) -> int:

@@ -53,3 +53,42 @@ def test_the_last_drain_ends_at_the_stop_request() -> None:
     assert n == 51 and len(written) == 51
     assert written[-2] == stop_ns and written[-1] > stop_ns
     assert rec.dropped == 0 and rec.last_seq == 51
+
+
+class _Queue:
+    """A subscription handle holding ``n`` messages."""
+
+    def __init__(self, n: int) -> None:
+        self.left = n
+
+    def __enter__(self) -> _Queue:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def take_message(self, msg_type: Any, raw: bool) -> tuple[bytes, dict[str, int]] | None:
+        if self.left == 0:
+            return None
+        self.left -= 1
+        return b"x", {}
+
+
+def test_unsubscribing_empties_every_queue_and_ends_every_subscription_once() -> None:
+    """After the last drain (or a storage error) the recorder takes what its readers still hold
+    and destroys them, so no reader grows behind the bag's last writes or the node's teardown
+    (a full-disk recorder was once still alive 10 s later, its receive thread behind)."""
+    from hydro_iso.nodes.recorder import RecorderNode
+
+    queues = {name: _Queue(n) for name, n in (("/joint_states", 4000), ("/clock", 0))}
+    subs = {name: SimpleNamespace(handle=q) for name, q in queues.items()}
+    destroyed: list[object] = []
+    node = SimpleNamespace(
+        _unsubscribed=False, destroy_subscription=destroyed.append,
+        _recorded={name: SimpleNamespace(sub=sub, msg_type=object) for name, sub in subs.items()})
+    RecorderNode._unsubscribe(node)  # type: ignore[arg-type]
+    assert [q.left for q in queues.values()] == [0, 0]
+    assert destroyed == list(subs.values())
+    queues["/joint_states"].left = 5  # a second call (close after a storage error) does nothing
+    RecorderNode._unsubscribe(node)  # type: ignore[arg-type]
+    assert queues["/joint_states"].left == 5 and len(destroyed) == 2
