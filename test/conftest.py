@@ -40,6 +40,28 @@ def _keep_this_process_scheduling() -> Iterator[None]:
                       f"{after}; restored", stacklevel=1)
 
 
+#: why each rerun test failed (its ``E`` lines), printed in the run's summary
+RERUN_REASONS: list[str] = []
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    """Keep the failure of every rerun attempt: a fresh-clone CI log showed only ``R`` for the
+    controller-restart scenario's reruns, never why (2026-12-24)."""
+    outcome: str = report.outcome  # "rerun" is pytest-rerunfailures' own
+    if outcome == "rerun":
+        text = report.longreprtext
+        errors = [line[1:].strip() for line in text.splitlines() if line.startswith("E ")]
+        RERUN_REASONS.append(f"{report.nodeid} ({report.when}): "
+                             f"{' '.join(errors) if errors else text[-400:]}"[:3000])
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    if RERUN_REASONS:
+        terminalreporter.section("why tests reran")
+        for reason in RERUN_REASONS:
+            terminalreporter.write_line(reason)
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         for mark in item.iter_markers("flaky"):

@@ -26,9 +26,10 @@ single publisher (DDS does not report KEEP_LAST overwrites).
 
 A storage error (disk full, file too large, I/O error) ends the recording: the take thread
 logs it (ERROR), publishes an ERROR status on ``/diagnostics``, ends its subscriptions (see
-``_unsubscribe``), waits up to 0.2 s for the status to be acknowledged, releases the bag file without finalising it (that needs the missing
-space) and the process exits with code 1 and a final line saying how many messages reached the
-disk (everything up to the last complete flush), how many were lost and how to recover.
+``_unsubscribe``), waits up to 0.2 s for the status to be acknowledged, releases the bag file
+without finalising it (that needs the missing space) and the process exits with code 1 and a
+final line saying how many messages reached the disk (everything up to the last complete
+flush), how many were lost and how to recover.
 """
 
 from __future__ import annotations

@@ -707,6 +707,9 @@ def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioRes
     m = {
         "recorder_exit_code": float(code) if code is not None else math.nan,
         "time_to_stop_ms": (t_exit - t_full) / 1e6,
+        # what the judgement takes: the machine's own stops are not the recorder's
+        "time_to_stop_outside_stalls_ms": (
+            (t_exit - t_full) - stalled_ns(t_full_wall, t_exit_wall, stalls)) / 1e6,
         "diagnostics_error_after_full_ms": ms(t_error, t_full),
         "messages_written": float(written),
         "messages_on_disk": float(on_disk),
@@ -726,8 +729,9 @@ def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioRes
            "no ERROR line naming the full disk in the recorder's output")
     _check(f, "Traceback" not in out, "the recorder crashed with a traceback")
     _check(f, t_error is not None, "no ERROR status from the recorder on /diagnostics")
-    _check(f, m["time_to_stop_ms"] <= 1e3 * (FLUSH_INTERVAL_S + 1.0),
-           "the recorder took longer than a flush interval + 1 s to stop")
+    _check(f, m["time_to_stop_outside_stalls_ms"] <= 1e3 * (FLUSH_INTERVAL_S + 1.0),
+           "the recorder took longer than a flush interval + 1 s to stop (outside platform "
+           "stalls)")
     _check(f, "free space" in recover_full, f"recover on the full disk: {recover_full}")
     _check(f, on_disk > 0 and report.messages == on_disk,
            f"recovered {report.messages} messages, the recorder said {on_disk} reached disk")

@@ -100,6 +100,12 @@ def test_recorder_killed_loses_at_most_one_flush_interval(tmp_path: Path) -> Non
     assert r.measured["sequence_gaps"] == 0
 
 
+#: acceptance set (``-m acceptance``): the recorder no longer hangs on a full disk (5 of 18 runs
+#: were alive 10 s after the fill before 2026-12-24's fix) and stopped within the limit in 20
+#: of 20 targeted scenario runs (0.72-1.43 s), but inside the full fresh-clone CI suite it failed
+#: 3 attempts of 3 (the last 1.63 s, its ERROR 0.64 s after the fill, 30 platform stalls in the
+#: scenario, 624 ms in all); the stop is now judged outside platform stalls, not yet seen in CI
+@pytest.mark.acceptance
 @pytest.mark.flaky(reruns=2, reruns_delay=1,
                    reason="judges the time to stop and the plant rate of a realtime loop")
 def test_disk_full_stops_the_recorder_and_the_loop_runs_on(tmp_path: Path) -> None:
