@@ -35,6 +35,7 @@ flush), how many were lost and how to recover.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import os
 import sys
@@ -469,7 +470,13 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
     placed = cpus if cpus is not None else allowed
     print(f"hydro-iso record: {f'SCHED_FIFO {priority}' if fifo else 'normal scheduling'}, "
           f"CPUs {','.join(map(str, sorted(placed)))}", file=sys.stderr)
-    return _record(config, ros_args)
+    try:
+        return _record(config, ros_args)
+    finally:
+        # the process exits next: its heap out of reach of Python's final collection (from
+        # the last line to the exit 115 ms against 169-196 ms on an idle machine, of which
+        # 100 ms is a sleep in Fast DDS's DomainParticipantFactory destructor)
+        gc.freeze()
 
 
 def _record(config: RecorderConfig, ros_args: Sequence[str] | None) -> int:

@@ -676,8 +676,11 @@ def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioRes
         with running_loop(work, domain_id) as loop:
             rec = start_recorder(loop, bag)
             time.sleep(t_fault_s)
-            t_full, t_full_wall = time.monotonic_ns(), time.time_ns()
+            t_fill = time.monotonic_ns()
             fill_disk(disk)
+            # the stop is timed from the full disk: filling it (this process, at normal
+            # priority, beside the SCHED_FIFO loop) is the harness's time, not the recorder's
+            t_full, t_full_wall = time.monotonic_ns(), time.time_ns()
             code = rec.wait(10.0)
             t_exit, t_exit_wall = time.monotonic_ns(), time.time_ns()
             time.sleep(1.1)
@@ -706,6 +709,7 @@ def disk_full(work: Path, domain_id: int, t_fault_s: float = 1.0) -> ScenarioRes
         per_topic = bag_per_topic(bag)
     m = {
         "recorder_exit_code": float(code) if code is not None else math.nan,
+        "fill_ms": (t_full - t_fill) / 1e6,
         "time_to_stop_ms": (t_exit - t_full) / 1e6,
         # what the judgement takes: the machine's own stops are not the recorder's
         "time_to_stop_outside_stalls_ms": (
