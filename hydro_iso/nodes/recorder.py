@@ -271,7 +271,8 @@ class RecorderNode(Node):
         self.get_logger().error(self.error)
         if self._diag_pub is not None:
             self._publish_diagnostics()
-        self._unsubscribe()  # first: the wait below lasted its full 0.2 s in 7 of 7 runs
+        # before the wait below (its full 0.2 s in 7 of 7 runs): no reader grows meanwhile
+        self._unsubscribe()
         if self._diag_pub is not None:
             self._diag_pub.wait_for_all_acked(Duration(seconds=ERROR_ACK_WAIT_S))
 
@@ -443,10 +444,10 @@ def run(config: RecorderConfig, ros_args: Sequence[str] | None = None) -> int:
     recorder's role priority, below the loop nodes (:data:`~hydro_iso.nodes.spin.
     ROLE_RT_PRIORITY`), where permitted, and then on the first CPU, off the plant's
     (:func:`~hydro_iso.nodes.spin.role_cpus`), which it reports on stderr.  The process keeps
-    both until it exits: restored to normal scheduling before Python's and Fast DDS's teardown
-    (~0.2 s on an idle machine), the exit waited behind the loop's SCHED_FIFO threads; from the
-    ERROR status to the exit of the full-disk scenario's recorder took 0.62-1.45 s so, against
-    0.56-1.15 s kept (4 alternating pairs on this 2-core VM, 2026-12-24)."""
+    both until it exits.  (When they were restored before Python's and Fast DDS's teardown,
+    ~0.2 s on an idle machine, that teardown waited behind the loop's SCHED_FIFO threads: the
+    full-disk scenario's recorder took 0.62-1.45 s from its ERROR status to its exit, against
+    0.56-1.15 s with them kept; 4 alternating pairs on this 2-core VM, 2026-12-24.)"""
     from hydro_iso.nodes.spin import (
         choose_recorder_transports,
         default_rt_priority,
