@@ -25,7 +25,8 @@ Why not rosbags' ``Writer`` (0.11.9): its ``write(connection, timestamp, data)``
 time per message (log_time = publish_time), no sequence number, and it has no split or flush
 control (one ~1 MiB zstd chunk size, the index written only on close, so a killed recorder
 leaves a file its Reader cannot open).  Pinned by test/bag/test_upstream_reasons.py: when
-rosbags' Writer takes a publish time and a sequence, that test says so.
+rosbags' Writer takes a publish time and a sequence, that test says so.  The MCAP files are
+mcap-python's (:mod:`hydro_iso.bag.mcapchunks`: its writer with a faster message path).
 
 Example::
 
@@ -47,10 +48,10 @@ from typing import IO, Final, Literal
 
 import mcap
 from mcap.writer import CompressionType
-from mcap.writer import Writer as McapWriter
 
 from hydro_iso import __version__
 from hydro_iso.bag.errors import BagSchemaError, BagWriteError
+from hydro_iso.bag.mcapchunks import Writer as McapWriter
 from hydro_iso.bag.metadata import (
     NO_MESSAGES_START_NS,
     BagMetadata,
@@ -308,20 +309,20 @@ class BagWriter:
         Raises:
             BagStorageError: the file system refused a write (now or earlier).
         """
-        self._check_usable()
+        if self._failure is not None or self._closed:
+            self._check_usable()
         f = self._file
         max_dur = self.options.max_file_duration_ns
         if max_dur and f.count and log_time_ns - f.first_ns >= max_dur:
             self.split()
             f = self._file
         try:  # in memory, except when mcap's backstop writes an oversized chunk
-            f.mcap.add_message(
-                f.channel_of_topic[topic_id], log_time_ns, data, publish_time_ns,
-                sequence & 0xFFFFFFFF,
-            )
+            f.mcap.add_message(f.channel_of_topic[topic_id], log_time_ns, data, publish_time_ns,
+                               sequence & 0xFFFFFFFF)
         except OSError as err:
             raise self._fail("write chunk", err) from err
-        self._written_until_ns = max(self._written_until_ns, log_time_ns)
+        if log_time_ns > self._written_until_ns:
+            self._written_until_ns = log_time_ns
         if not self._written_from_ns or log_time_ns < self._written_from_ns:
             self._written_from_ns = log_time_ns
         self._topics[topic_id].count += 1
@@ -330,13 +331,14 @@ class BagWriter:
             f.first_ns = log_time_ns
         if log_time_ns > f.last_ns:
             f.last_ns = log_time_ns
-        f.pending_bytes += len(data) + _RECORD_OVERHEAD_BYTES
+        size = len(data)
+        f.pending_bytes += size + _RECORD_OVERHEAD_BYTES
         self._messages += 1
-        self._payload_bytes += len(data)
-        if f.pending_bytes >= self.options.chunk_size_bytes:
+        self._payload_bytes += size
+        interval = self.options.flush_interval_ns
+        if f.pending_bytes >= self.options.chunk_size_bytes or (
+                interval and self._monotonic_ns() - self._last_flush_ns >= interval):
             self.flush()
-        elif self.options.flush_interval_ns:
-            self.tick()
 
     def tick(self) -> None:
         """Flush if ``flush_interval_ns`` has passed since the last flush (call when idle)."""
