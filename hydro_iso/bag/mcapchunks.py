@@ -123,9 +123,9 @@ class Writer(_McapWriter):
     :meth:`add_message`."""
 
     def __init__(self, output: IO[Any], **kwargs: Any) -> None:
-        super().__init__(output, **kwargs)
         if not kwargs.get("use_chunking", True):
             raise ValueError("this writer always writes chunks")
+        super().__init__(output, **kwargs)
         self._chunk = _ChunkBuilder(self._Writer__statistics)  # type: ignore[attr-defined]
         self._Writer__chunk_builder = self._chunk
         self._chunk_limit: int = self._Writer__chunk_size  # type: ignore[attr-defined]
