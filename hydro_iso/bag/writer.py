@@ -309,8 +309,7 @@ class BagWriter:
         Raises:
             BagStorageError: the file system refused a write (now or earlier).
         """
-        if self._failure is not None or self._closed:
-            self._check_usable()
+        self._check_usable()
         f = self._file
         max_dur = self.options.max_file_duration_ns
         if max_dur and f.count and log_time_ns - f.first_ns >= max_dur:
@@ -335,10 +334,10 @@ class BagWriter:
         f.pending_bytes += size + _RECORD_OVERHEAD_BYTES
         self._messages += 1
         self._payload_bytes += size
-        interval = self.options.flush_interval_ns
-        if f.pending_bytes >= self.options.chunk_size_bytes or (
-                interval and self._monotonic_ns() - self._last_flush_ns >= interval):
+        if f.pending_bytes >= self.options.chunk_size_bytes:
             self.flush()
+        elif self.options.flush_interval_ns:
+            self.tick()
 
     def tick(self) -> None:
         """Flush if ``flush_interval_ns`` has passed since the last flush (call when idle)."""
