@@ -1,12 +1,15 @@
 """Read the ground motion of a recorded run back from its bag (``/sim/ground``, ``/ground/imu``).
 
-The series are put on the recorded run's motion time: t = 0 is the header stamp of the plant's
-first sample (the first ``/joint_states`` message, else the first ``/sim/machine`` message),
-which is where the ground emulator starts the motion and phase-locks its samples (realtime) or
-sample 0 of the grid (lockstep, stamp 0).  A bag without plant topics starts at its first
-``/sim/ground`` stamp.  Samples repeated with the same stamp (a repeated ``/clock`` tick in
-lockstep) are kept once; the samples a realtime emulator publishes at rest before the motion
-starts have t < 0 and are kept (they are zero).
+The series are put on the recorded run's motion time.  t = 0 is where the ground emulator
+started the motion: the last ``/sim/ground`` sample at rest (x = v = 0 exactly) before the first
+moving one, when it lies on the grid of the plant's first sample (the first ``/joint_states``
+message, else the first ``/sim/machine`` message): a realtime emulator phase-locks to that grid
+and starts the motion a few periods after that sample reached it; in lockstep it is sample 0 of
+the grid, stamp 0.  Otherwise (a bag of a real sensor, of ``motion_start = immediate``, of an
+emulator before the motion started on the grid) t = 0 is the plant's first stamp itself, and a
+bag without plant topics starts at its first ``/sim/ground`` stamp.  Samples repeated with the
+same stamp (a repeated ``/clock`` tick in lockstep) are kept once; the samples a realtime
+emulator publishes at rest before the motion starts have t < 0 and are kept (they are zero).
 """
 
 from __future__ import annotations
@@ -53,6 +56,18 @@ def _missing_samples(t_ns: np.ndarray) -> int:
     steps = np.diff(motion[motion >= 10 * period])
     gaps = steps[steps > GAP_PERIODS * period]
     return int(np.sum(np.round(gaps / period) - 1))
+
+
+def _motion_start(plant_ns: int, t_ns: np.ndarray, g: np.ndarray) -> int:
+    """t = 0 of the recorded motion (module docstring); ``g`` holds x, v, a per stamp."""
+    moving = np.nonzero((g[:, 0] != 0.0) | (g[:, 1] != 0.0))[0]
+    if len(moving) == 0 or moving[0] == 0 or len(t_ns) < 3:
+        return plant_ns
+    period = int(np.median(np.diff(t_ns[moving[0]:])))
+    rest = int(t_ns[moving[0] - 1])
+    if period > 0 and rest >= plant_ns and (rest - plant_ns) % period == 0:
+        return rest
+    return plant_ns
 
 
 def load_recorded_ground(bag_path: str | Path) -> RecordedGround:
@@ -113,7 +128,8 @@ def load_recorded_ground(bag_path: str | Path) -> RecordedGround:
                                       "at least 2 are needed to replay it")
     t_g, g = _unique(*ground)
     t_i, a = _unique(*imu)
-    origin = next((first[t] for t in _ORIGIN_TOPICS if t in first), int(t_g[0]))
+    plant = next((first[t] for t in _ORIGIN_TOPICS if t in first), None)
+    origin = int(t_g[0]) if plant is None else _motion_start(plant, t_g, g)
     for name, times in ((contract.SIM_GROUND.name, t_g), (contract.GROUND_IMU.name, t_i)):
         missing = _missing_samples(times - origin)
         if missing:

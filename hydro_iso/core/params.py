@@ -490,8 +490,9 @@ class GroundNodeParams(Validated):
                           "case's own duration_s)", 0.0, 1e5)
     mode: str = p("realtime", "", "realtime (own deadline thread) | lockstep (follows /clock)",
                   choices=RUN_MODES)
-    motion_start: str = p("first_joint_state", "", "realtime: t = 0 of the motion at the first "
-                          "/joint_states sample (first_joint_state) or at start-up (immediate)",
+    motion_start: str = p("first_joint_state", "", "realtime: t = 0 of the motion on the "
+                          "plant's grid once the first /joint_states sample has arrived "
+                          "(first_joint_state) or at start-up (immediate)",
                           choices=("first_joint_state", "immediate"))
     spin_wait_us: float = p(0.0, "us", "busy-wait before each deadline", 0.0, 1e5)
     sample_lead_us: float = p(500.0, "us", "realtime, phase-locked: publish each sample this "

@@ -7,14 +7,18 @@ plant's disturbance input), both stamped with the sample time.
 
 * realtime: samples at ``accel_rate_hz`` from its own deadline thread.  With ``motion_start =
   first_joint_state`` (default) the ground is at rest until the first ``/joint_states``
-  sample; its stamp becomes t = 0 of the motion and the sampling is phase-locked to the
-  plant's grid: sample i is stamped ``t0 + i / accel_rate_hz`` and published
-  ``sample_lead_us`` before that instant (the motion is known in advance), so the plant has
-  the ground of its own sample instant and the controller the accelerometer sample of it, as
-  with a data-acquisition system that samples all channels synchronously.  The values are
-  then those of the offline run.  The few motion samples whose lead time had passed when the
-  first ``/joint_states`` sample arrived are published late at the lock, so the stamps run on
-  without a gap.  ``motion_start = immediate`` free-runs from start-up.
+  sample arrives, and the sampling is then phase-locked to the plant's grid: t = 0 of the
+  motion is the first instant t0 of that grid (the sample's stamp plus whole periods) that can
+  still be published ``sample_lead_us`` ahead, sample i is stamped ``t0 + i / accel_rate_hz``
+  and published ``sample_lead_us`` before that instant (the motion is known in advance), so
+  the plant has the ground of its own sample instant and the controller the accelerometer
+  sample of it, as with a data-acquisition system that samples all channels synchronously.
+  The values are then those of the offline run.  The grid instants between the last at-rest
+  sample and t0 are published at rest at the lock, so the stamps run on without a gap.  (The
+  motion used to start at the sample's own stamp: the at-rest samples published while it was
+  on its way then stood in for the first motion samples, a ground velocity of ~13 um/s after
+  7 ms that the controller's generator never saw, and a command offset of up to 7 mA for 5 s.)
+  ``motion_start = immediate`` free-runs from start-up.
 * lockstep (``use_sim_time``): one sample per ``/clock`` tick, at the tick's time, on the
   plant's grid (``t_k = k / accel_rate_hz``) so the values are those of the offline run.
 
@@ -102,8 +106,7 @@ class GroundEmulator(SchemaNode):
         self._last_msgs: tuple[bytes, bytes] | None = None
         self._block: tuple[tuple[int, int, int], np.ndarray, np.ndarray, np.ndarray,
                            np.ndarray | None] | None = None
-        self._origin_ns: int | None = None
-        self._first_index = 0  # realtime, phase-locked: motion sample index of tick 0
+        self._origin_ns: int | None = None  # realtime: t = 0 of the motion [ns, wall clock]
         self._offset_ns = wall_offset_ns()
         self.stats = PeriodStats(round(1e9 / self.rate_hz))
         self._loop: DeadlineLoop | None = None
@@ -213,14 +216,14 @@ class GroundEmulator(SchemaNode):
             self.get_logger().warning(f"dropped a /joint_states message: {err}")
             return
         period = self.stats.period_ns
-        # first motion sample whose (lead) publication time is safely in the future
+        # t = 0 of the motion: the first instant of the plant's grid whose (lead) publication
+        # time is safely in the future; before it the ground is at rest
         now_stamp = time.perf_counter_ns() + self._offset_ns
         i0 = max(0, -(-(now_stamp + 2 * period + self.lead_ns - origin) // period))
-        self._first_index = i0
-        self._origin_ns = origin
-        self._loop.retime(origin + i0 * period - self.lead_ns - self._offset_ns)
-        self.get_logger().info(f"first /joint_states sample: ground motion starts, "
-                               f"phase-locked from sample {i0}")
+        self._origin_ns = origin + i0 * period
+        self._loop.retime(self._origin_ns - self.lead_ns - self._offset_ns)
+        self.get_logger().info(f"first /joint_states sample: ground motion starts {i0} periods "
+                               f"after its stamp, phase-locked to the plant's grid")
         self.destroy_subscription(self._js_sub)
 
     def _tick(self, k: int, deadline_ns: int) -> bool:
@@ -232,27 +235,30 @@ class GroundEmulator(SchemaNode):
                                        _RT_BLOCK)
         elif origin is None or self._loop is None or self._loop.epoch == 0:
             stamp = deadline_ns + self._offset_ns  # before the motion: at rest
-            g, imu = GroundSample(0.0, 0.0, 0.0), (None if self.recorded is None else 0.0)
-        else:  # phase-locked: sample i of the motion grid, published lead_ns early
-            i = self._first_index + k
+            g, imu = self._at_rest()
+        else:  # phase-locked: sample k of the motion grid, published lead_ns early
             if k == 0:
-                self._publish_lock_gap(origin, i)
-            stamp = origin + sample_stamp_ns(i, self.rate_hz)
-            g, imu = self._grid_sample(i, 0, _RT_BLOCK)
+                self._publish_rest_to(origin)
+            stamp = origin + sample_stamp_ns(k, self.rate_hz)
+            g, imu = self._grid_sample(k, 0, _RT_BLOCK)
         self._publish(stamp, g, imu)
         return True
 
-    def _publish_lock_gap(self, origin: int, first: int) -> None:
-        """At the phase lock: the motion-grid samples between the at-rest grid's last stamp and
-        ``first`` (the first one that could be published ``lead_ns`` early), late, in order.
-        Without them the stamps jumped by 2-3 periods there, and the controller counted the
-        samples as lost and restarted its command generator 20 ms into every run."""
+    def _at_rest(self) -> tuple[GroundSample, float | None]:
+        return GroundSample(0.0, 0.0, 0.0), (None if self.recorded is None else 0.0)
+
+    def _publish_rest_to(self, origin: int) -> None:
+        """At the phase lock: the plant-grid instants between the at-rest grid's last stamp and
+        the motion's t = 0, at rest, in order.  Without them the stamps jumped by 2-3 periods
+        there, and the controller counted the samples as lost and restarted its command
+        generator 20 ms into every run."""
         period = self.stats.period_ns
         last = self._last_stamp
-        start = 0 if last is None else max(0, (last - origin) // period + 1)
-        for m in range(start, first):
-            g, imu = self._grid_sample(m, 0, _RT_BLOCK)
-            self._publish(origin + sample_stamp_ns(m, self.rate_hz), g, imu)
+        if last is None:
+            return
+        for m in range(min(0, (last - origin) // period + 1), 0):
+            g, imu = self._at_rest()
+            self._publish(origin + m * period, g, imu)
 
     # -- diagnostics / shutdown ---------------------------------------------------------------
 

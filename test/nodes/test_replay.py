@@ -58,10 +58,11 @@ def _grid(g: RecordedGround, t_from_s: float, t_to_s: float) -> np.ndarray:
 
 # -- the recorded series, without ROS processes ---------------------------------------------
 
-def _write_bag(path: Path, stamps_ns: list[int], origin_ns: int, rate_hz: float = 1000.0
-               ) -> None:
+def _write_bag(path: Path, stamps_ns: list[int], origin_ns: int, rate_hz: float = 1000.0,
+               plant_ns: int | None = None) -> None:
     """A bag like a realtime recording: /sim/ground and /ground/imu on a grid around
-    ``origin_ns`` (at rest before it, case 2 after it), /joint_states from ``origin_ns``."""
+    ``origin_ns`` (at rest before it, case 2 after it), /joint_states from ``plant_ns``
+    (default ``origin_ns``)."""
     from rclpy.serialization import serialize_message
 
     from hydro_iso.bag.writer import BagWriter, TopicSpec
@@ -82,7 +83,8 @@ def _write_bag(path: Path, stamps_ns: list[int], origin_ns: int, rate_hz: float 
             w.write(ti, serialize_message(convert.imu_msg(s, 2.0 * a)), s, s)  # "sensor" gain 2
         out = PlantOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
         period = round(1e9 / rate_hz)
-        for s in range(origin_ns, stamps_ns[-1] + 1, period):  # the plant's samples
+        start = origin_ns if plant_ns is None else plant_ns
+        for s in range(start, stamps_ns[-1] + 1, period):  # the plant's samples
             w.write(tj, serialize_message(convert.actuator_msg(s, out)), s, s)
 
 
@@ -114,6 +116,25 @@ def test_recorded_ground_is_on_the_recorded_motion_time(tmp_path: Path) -> None:
     # after the record: at rest at the last displacement
     x, v, a = g.evaluate(np.array([2.5]))
     assert x[0] == g.x_m[-1] and v[0] == 0.0 and a[0] == 0.0
+
+
+def test_recorded_motion_starts_where_the_emulator_started_it(tmp_path: Path) -> None:
+    """Today's realtime emulator: the plant's first sample reached it late, so it rested on the
+    plant's grid and started the motion 9 periods after that sample.  A replay's t = 0 is that
+    instant (else every replay would shift the motion by those periods); a bag whose at-rest
+    samples are all off that grid keeps the plant's first stamp (the test above)."""
+    plant = 1_700_000_000_123_456_789
+    origin = plant + 9_000_000
+    stamps = [plant + 6_700_000 - k * 1_000_000 for k in range(50, -1, -1)]  # own grid
+    stamps += [plant + k * 1_000_000 for k in range(7, 2001)]  # at rest to 9, then moving
+    _write_bag(tmp_path / "b", stamps, origin, plant_ns=plant)
+    g = load_recorded_ground(tmp_path / "b")
+    assert g.t_ns[-1] == 1991 * 1_000_000
+    t = _grid(g, 0.0, 1.9)
+    want, got = load_case("case2").motion.evaluate(t), g.evaluate(t)
+    for name, w_, g_ in zip(("x", "v", "a"), want, got, strict=True):
+        np.testing.assert_allclose(g_, w_, rtol=1e-9, atol=1e-9 * np.max(np.abs(w_)),
+                                   err_msg=f"{name}: not the recorded motion")
 
 
 def test_a_bag_with_lost_ground_samples_is_refused(tmp_path: Path) -> None:
