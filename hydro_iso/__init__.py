@@ -9,4 +9,17 @@ Layers (imports point downwards only):
   testing/   plant-contract checker for any plant or hardware driver
 """
 
+import os as _os
+
 __version__ = "0.1.0"
+
+# BLAS single-threaded in every hydro_iso process (set before numpy is imported; a value the
+# environment already has is kept).  The matrices here are tiny, and a BLAS thread pool does harm:
+# a loop node switches itself to SCHED_FIFO and pins itself to a CPU after numpy has started the
+# pool, so the pool's workers (normal scheduling, on the same CPU) cannot run while the node's
+# FIFO thread waits for them.  The plant's two matrix exponentials at configure took 1.8-2.0 s of
+# CPU that way, at FIFO 30 on the plant's CPU (0.18 s without the pool), until the kernel's fair
+# server stopped every real-time thread on that CPU for 50 ms to let a worker run (docs/
+# realtime.md, "Timing").  Offline the pool doubled ``tune``'s CPU for nothing.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+    _os.environ.setdefault(_var, "1")

@@ -12,6 +12,7 @@ import math
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections import defaultdict
@@ -532,6 +533,31 @@ def test_the_cpus_of_each_role() -> None:
     for bad in ("", "x", "1-0", "-1", "0,,1", "auto,1"):
         with pytest.raises(ParameterError, match="expected 'auto', 'all' or a list"):
             ProcessParams(cpus=bad)
+
+
+def _threads_after_import(module: str, env: dict[str, str]) -> int:
+    code = (f"import {module}, os; import numpy; numpy.ones((64, 64)) @ numpy.ones((64, 64)); "
+            "print(len(os.listdir('/proc/self/task')))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, timeout=120, check=True)
+    return int(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="one CPU: BLAS starts no pool")
+def test_a_node_process_has_no_blas_thread_pool() -> None:
+    """A node process's BLAS runs in the calling thread: its pool's workers (normal scheduling)
+    could not run beside a FIFO thread pinned to their CPU (the plant's configure took 2.0 s of
+    CPU at FIFO 30 that way instead of 0.18 s).  Same thread count as with the pool switched off
+    by hand, fewer than with a pool the environment asks for."""
+    base = {k: v for k, v in os.environ.items()
+            if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    node = "hydro_iso.nodes.plant"
+    assert _threads_after_import(node, base) == _threads_after_import(
+        node, {**base, "OPENBLAS_NUM_THREADS": "1"})
+    # the environment's choice is kept: 2 BLAS threads asked for, a worker more in numpy's
+    # OpenBLAS and in scipy's (each wheel brings its own)
+    assert _threads_after_import(node, {**base, "OPENBLAS_NUM_THREADS": "2"}) > \
+        _threads_after_import(node, base)
 
 
 def test_the_recorder_gets_a_deep_udp_receive_buffer_under_localhost(tmp_path: Path) -> None:
