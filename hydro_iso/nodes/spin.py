@@ -88,6 +88,15 @@ STATIC_PEERS_ENV = "ROS_STATIC_PEERS"
 REALTIME_TRANSPORTS = "UDPv4"
 #: rmw_fastrtps's LOCALHOST set-up tries this many participant ports on 127.0.0.1
 LOCALHOST_PEERS_RANGE = 32
+#: how often a participant with this project's profile announces itself [ns] (Fast DDS: 3 s).
+#: A participant that joins answers the others' replies to its first announcements only
+#: sometimes (seen on the wire: the recorder's reply 1 ms after a new ground emulator's first
+#: announcement, the recorder's heartbeats and acknacks over the next second, all unanswered);
+#: the pair then met at the older one's next announcement.  At 3 s the recorder took the
+#: ground emulator's topics 2.1-2.9 s after its start in 15 of 21 trials (a bag without the
+#: first ~2 s of a node started last); at 0.5 s within 0.23-0.77 s in 8 of 8.  Cost: one
+#: announcement to each of the LOCALHOST_PEERS_RANGE ports twice a second.
+ANNOUNCEMENT_PERIOD_NS = 500_000_000
 #: UDP receive buffer of the recorder's sockets [B] (capped at ``net.core.rmem_max``).  With the
 #: OS default (212992 B, a few hundred datagrams, ~30 ms of a realtime run's traffic) the
 #: recorder, starved behind the SCHED_FIFO loop, overflowed it (the kernel's RcvbufErrors) and
@@ -355,7 +364,8 @@ def localhost_udp_profile(shared_memory: bool = False, receive_buffer_bytes: int
     """A Fast DDS XML profile (the default participant profile) equal to rmw_fastrtps's
     ``LOCALHOST`` discovery but with UDPv4 on 127.0.0.1 as the only transport: no multicast,
     127.0.0.1 as the initial peer over as many participant ports as rmw_fastrtps tries, so it
-    finds and is found by every participant of this host that uses ``LOCALHOST``.
+    finds and is found by every participant of this host that uses ``LOCALHOST``; announced
+    every :data:`ANNOUNCEMENT_PERIOD_NS`.
 
     Args:
         shared_memory: also the shared-memory transport (as rmw_fastrtps's own set-up).
@@ -370,6 +380,7 @@ def localhost_udp_profile(shared_memory: bool = False, receive_buffer_bytes: int
       <type>SHM</type>
     </transport_descriptor>""" if shared_memory else "")
     shm_use = "<transport_id>hydro_iso_shm</transport_id>" if shared_memory else ""
+    sec, nsec = divmod(ANNOUNCEMENT_PERIOD_NS, 1_000_000_000)
     return f"""<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>{shm_descriptor}
@@ -385,6 +396,9 @@ def localhost_udp_profile(shared_memory: bool = False, receive_buffer_bytes: int
       <userTransports>{shm_use}<transport_id>hydro_iso_udp_localhost</transport_id></userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
       <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>{sec}</sec><nanosec>{nsec}</nanosec></leaseAnnouncement>
+        </discovery_config>
         <metatrafficUnicastLocatorList>{lo}</metatrafficUnicastLocatorList>
         <initialPeersList>{lo}</initialPeersList>
       </builtin>

@@ -385,7 +385,12 @@ def test_the_transport_and_priority_are_chosen_before_rclpy_init(tmp_path: Path,
 
     monkeypatch.setenv(spin.RT_PRIORITY_ENV, "0")  # (this test process stays unprivileged)
     for name in (spin.TRANSPORTS_ENV, spin.PROFILES_ENV, spin.STATIC_PEERS_ENV):
-        monkeypatch.delenv(name, raising=False)
+        # set, then deleted: monkeypatch restores what was there before even if it was nothing
+        # (delenv of an absent name records nothing, so the UDPv4 that prepare_process writes
+        # below stayed in this process's environment for every later test, and the recorder
+        # and nodes those started left the project's Fast DDS profile out)
+        monkeypatch.setenv(name, "")
+        monkeypatch.delenv(name)
     monkeypatch.setenv(spin.RANGE_ENV, "SUBNET")
     setup = spin.prepare_process("plant", ["x", "--ros-args", "--params-file", str(overlay)])
     assert setup.transports is None and spin.TRANSPORTS_ENV not in os.environ  # lockstep: SHM
@@ -591,6 +596,60 @@ def test_the_recorder_gets_a_deep_udp_receive_buffer_under_localhost(tmp_path: P
                  {spin.RANGE_ENV: "LOCALHOST", spin.STATIC_PEERS_ENV: "10.0.0.2"}):
         before = dict(kept)
         assert spin.choose_recorder_transports(kept) is None and kept == before
+
+
+def _log_stamp_s(text: str, needle: str) -> float | None:
+    """The ROS log stamp [s] of the first line holding ``needle`` (None: no such line)."""
+    for line in text.splitlines():
+        if needle in line and "] [" in line:
+            return float(line.split("[", 2)[2].split("]", 1)[0])
+    return None
+
+
+#: how soon the recorder must record a node started after it [s]: Fast DDS announces every 3 s by
+#: default, and a new participant answers the others' replies to its first announcements only
+#: sometimes (2.1-2.9 s in 15 of 21 trials); this project's profile announces every 0.5 s
+#: (0.14-0.83 s in 14 of 14)
+DISCOVERED_WITHIN_S = 1.5
+
+
+def test_the_recorder_finds_a_node_started_after_it_within_a_second(domain_id: int,
+                                                                    tmp_path: Path) -> None:
+    """The user's order (recorder first, then a loop node, LOCALHOST): three times, the recorder
+    records the ground emulator's topics within DISCOVERED_WITHIN_S of its start (0.14-0.83 s
+    in 6 trials); with Fast DDS's 3 s announcements this test failed 3 runs of 3 (2.9-3.1 s)."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    params = str(Path(__file__).resolve().parents[2] / "config" / "hydro_iso.yaml")
+    delays = []
+    for trial in range(3):
+        logs = tmp_path / str(trial)
+        rec = processes.start("recorder", [*processes.executable("hydro_iso_recorder"),
+                                           str(logs / "bag")], logs, env)
+        ground = None
+        try:
+            deadline = time.monotonic() + 30.0
+            while "recording /rosout" not in rec.output() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            # the ground emulator at once: its log line comes ~1 s later, ~2 s before the
+            # recorder's next announcement at Fast DDS's default period
+            ground = processes.start("ground_emulator", [
+                *processes.executable("hydro_iso_ground_emulator"), "--ros-args",
+                "--params-file", params], logs, env)
+            started = seen = None
+            deadline = time.monotonic() + 15.0
+            while seen is None and time.monotonic() < deadline:
+                time.sleep(0.05)
+                started = _log_stamp_s(ground.output(), "[ground_emulator]")
+                seen = _log_stamp_s(rec.output(), "recording /sim/ground")
+            assert started is not None and seen is not None, (rec.output(), ground.output())
+            delays.append(seen - started)
+        finally:
+            for proc in (ground, rec):
+                if proc is not None:
+                    proc.stop()
+    print(f"recorder found the ground emulator {[round(d, 2) for d in delays]} s after its start")
+    assert max(delays) <= DISCOVERED_WITHIN_S, [round(d, 2) for d in delays]
 
 
 def test_the_recorder_stops_on_sigint_that_its_shell_ignored(domain_id: int,
