@@ -9,9 +9,20 @@ Discovery stays on this host.
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterator
 
 import pytest
+
+# numpy starts its BLAS thread pool at import, and hydro_iso (imported first) keeps it to one
+# thread; with two, ``tune`` lands on another design (test/core/test_damping.py), so a plugin
+# that imported numpy before this file would change results: refused
+_NUMPY_FIRST = "numpy" in sys.modules and "OPENBLAS_NUM_THREADS" not in os.environ
+import hydro_iso  # noqa: E402,F401  (hydro_iso/__init__.py)
+
+if _NUMPY_FIRST:
+    raise pytest.UsageError("numpy was imported before hydro_iso: its BLAS pool is not "
+                            "single-threaded (set OPENBLAS_NUM_THREADS=1)")
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 

@@ -787,10 +787,15 @@ def tune(nominal: PlantParams, sensor: SensorParams, base: ControllerParams, *,
                  for k, p in zip(keys, target_pct, strict=True)
                  if design.worst_iso_pct[k] < p - 1e-9]
         if damping is not None and not design.damping_met:
-            short.append(f"worst peak |T| {design.worst_peak:.2f} (target <= {damping.peak:g}),"
-                         f" worst amplification in {AMPLIFICATION_BAND_HZ[0]:g}-"
-                         f"{AMPLIFICATION_BAND_HZ[1]:g} Hz {design.worst_amplification:.2f} "
-                         f"(target <= {damping.amplification:g})")
+            # the missed ones only (summarize_design's tolerances)
+            if design.worst_peak > damping.peak + 1e-9:
+                short.append(f"worst peak |T| {design.worst_peak:.2f} (target <= "
+                             f"{damping.peak:g})")
+            if design.worst_amplification > damping.amplification + 1e-9:
+                short.append(f"worst amplification in {AMPLIFICATION_BAND_HZ[0]:g}-"
+                             f"{AMPLIFICATION_BAND_HZ[1]:g} Hz "
+                             f"{design.worst_amplification:.2f} (target <= "
+                             f"{damping.amplification:g})")
             if design.worst_current_a_per_m > damping.max_current_a_per_m * (1.0 + 1e-6):
                 short.append(f"worst current per ground motion "
                              f"{1e-3 * design.worst_current_a_per_m:.2f} mA/um (bound "

@@ -186,7 +186,9 @@ def test_tune_designs_the_damping_and_reports_the_peak() -> None:
     # against 1.5, the verdict says so), the nominal isolation within 3 points of the start's
     # the damping bounded by the current the PI alone needs per ground motion (its gain near
     # Nyquist: unbounded, the search bought phase there with 13.7 mA/um at 480 Hz); the issue's
-    # targets are then missed at 1 kHz (peak 6.8, amplification 1.70) and the verdict says so
+    # targets are then missed at 1 kHz and the verdict names what is missed.  Which design the
+    # search ends on depends on the last bits of its arithmetic: with BLAS single-threaded (as
+    # hydro_iso sets it) peak 5.53, amplification 1.64; with 2 BLAS threads 6.37 and 1.59
     assert res.max_current_a_per_m == pytest.approx(alone["worst_current_a_per_m"])
     assert d.worst_current_a_per_m <= res.max_current_a_per_m * (1.0 + 1e-5)
     assert d.worst_peak < 0.25 * alone["worst_peak"]
@@ -196,7 +198,9 @@ def test_tune_designs_the_damping_and_reports_the_peak() -> None:
     assert res.targets_met == (d.worst_peak <= 6.0 and d.worst_amplification <= 1.5)
     if not res.targets_met:
         assert "NOT" in res.verdict
-        assert ("peak" in res.verdict) == (d.worst_peak > 6.0)
+        missed = res.verdict.split("; the trade-off")[0]  # (the trade-off names both figures)
+        assert ("peak" in missed) == (d.worst_peak > 6.0), res.verdict
+        assert ("amplification" in missed) == (d.worst_amplification > 1.5), res.verdict
 
 
 def test_tune_cli_damping_targets_need_the_option(capsys: pytest.CaptureFixture[str]) -> None:
