@@ -51,6 +51,34 @@ def _keep_this_process_scheduling() -> Iterator[None]:
                       f"{after}; restored", stacklevel=1)
 
 
+#: environment variables that change how a node process started by a later test runs
+_NODE_ENV_PREFIXES = ("FASTDDS_", "FASTRTPS_", "ROS_", "RMW_", "HYDRO_ISO_", "OPENBLAS_", "OMP_")
+
+
+def _node_env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k.startswith(_NODE_ENV_PREFIXES)}
+
+
+@pytest.fixture(autouse=True)
+def _keep_this_process_environment() -> Iterator[None]:
+    """Every test leaves the variables of :data:`_NODE_ENV_PREFIXES` as it found them (restored,
+    with a warning naming the change): node processes started by later tests inherit them, and
+    a ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` left by the transport test made every later
+    recorder run without the project's Fast DDS profile (2026-12-24)."""
+    before = _node_env()
+    yield
+    after = _node_env()
+    if after != before:
+        for key in after.keys() - before.keys():
+            del os.environ[key]
+        os.environ.update(before)
+        import warnings
+        changed = sorted(k for k in before.keys() | after.keys()
+                         if before.get(k) != after.get(k))
+        warnings.warn(f"the test changed this process's environment: {changed}; restored",
+                      stacklevel=1)
+
+
 #: why each rerun test failed (its ``E`` lines), printed in the run's summary
 RERUN_REASONS: list[str] = []
 
