@@ -258,7 +258,7 @@ class GroundEmulator(SchemaNode):
             return
         for m in range(min(0, (last - origin) // period + 1), 0):
             g, imu = self._at_rest()
-            self._publish(origin + m * period, g, imu)
+            self._publish(origin + sample_stamp_ns(m, self.rate_hz), g, imu)
 
     # -- diagnostics / shutdown ---------------------------------------------------------------
 
