@@ -94,7 +94,7 @@ LOCALHOST_PEERS_RANGE = 32
 #: announcement, the recorder's heartbeats and acknacks over the next second, all unanswered);
 #: the pair then met at the older one's next announcement.  At 3 s the recorder took the
 #: ground emulator's topics 2.1-2.9 s after its start in 15 of 21 trials (a bag without the
-#: first ~2 s of a node started last); at 0.5 s within 0.23-0.77 s in 8 of 8.  Cost: one
+#: first ~2 s of a node started last); at 0.5 s within 0.14-0.83 s in 14 of 14.  Cost: one
 #: announcement to each of the LOCALHOST_PEERS_RANGE ports twice a second.
 ANNOUNCEMENT_PERIOD_NS = 500_000_000
 #: UDP receive buffer of the recorder's sockets [B] (capped at ``net.core.rmem_max``).  With the

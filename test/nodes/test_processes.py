@@ -613,14 +613,16 @@ def _log_stamp_s(text: str, needle: str) -> float | None:
 DISCOVERED_WITHIN_S = 1.5
 
 
-def test_the_recorder_finds_a_node_started_after_it_within_a_second(domain_id: int,
-                                                                    tmp_path: Path) -> None:
+def test_the_recorder_finds_a_node_started_after_it_within_1_5_s(domain_id: int,
+                                                                 tmp_path: Path) -> None:
     """The user's order (recorder first, then a loop node, LOCALHOST): three times, the recorder
     records the ground emulator's topics within DISCOVERED_WITHIN_S of its start (0.14-0.83 s
     in 6 trials); with Fast DDS's 3 s announcements this test failed 3 runs of 3 (2.9-3.1 s)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    params = str(Path(__file__).resolve().parents[2] / "config" / "hydro_iso.yaml")
+    from hydro_iso.config import config_dir
+
+    params = str(config_dir() / "hydro_iso.yaml")
     delays = []
     for trial in range(3):
         logs = tmp_path / str(trial)
