@@ -29,7 +29,6 @@ from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
 from hydro_iso.bag.errors import BagError, BagSchemaError
@@ -282,7 +281,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     all_args = protect_option_values(sys.argv if argv is None else argv)
     parser = argparse.ArgumentParser(prog="hydro_iso_player", description=__doc__.split("\n")[1])
     add_play_arguments(parser)
-    args = parser.parse_args(remove_ros_args(all_args)[1:])
+    from hydro_iso.nodes.spin import RosArgumentsError, strip_ros_args
+
+    try:
+        args = parser.parse_args(strip_ros_args(all_args)[1:])
+    except RosArgumentsError as err:  # a --params-file that is not there: one line, 2
+        parser.error(str(err))
     try:
         config = play_config(args)
     except ValueError as err:

@@ -57,7 +57,6 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
-from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
 from hydro_iso import contract
@@ -530,7 +529,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     all_args = list(sys.argv if argv is None else argv)
     parser = argparse.ArgumentParser(prog="hydro_iso_recorder", description=__doc__.split("\n")[0])
     add_record_arguments(parser)
-    args = parser.parse_args(remove_ros_args(all_args)[1:])
+    from hydro_iso.nodes.spin import RosArgumentsError, strip_ros_args
+
+    try:
+        args = parser.parse_args(strip_ros_args(all_args)[1:])
+    except RosArgumentsError as err:  # a --params-file that is not there: one line, 2
+        parser.error(str(err))
     try:
         config = record_config(args)
     except ValueError as err:  # bad regex, topic name or number: one line, exit code 2

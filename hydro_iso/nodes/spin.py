@@ -48,6 +48,7 @@ import gc
 import hashlib
 import inspect
 import os
+import re
 import signal
 import sys
 import tempfile
@@ -65,7 +66,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import ok, try_shutdown
+from rclpy.utilities import ok, remove_ros_args, try_shutdown
 
 from hydro_iso.config import ConfigError, read_yaml, ros_parameters
 from hydro_iso.core.params import ParameterError, ProcessParams, cpu_list
@@ -73,6 +74,46 @@ from hydro_iso.nodes.params import NodeParameterError, SchemaMixin
 from hydro_iso.nodes.timing import PeriodStats, freeze_heap, steady_clock
 
 SPIN_TIMEOUT_S = 0.1
+
+try:
+    from rclpy._rclpy_pybind11 import RCLError
+except ImportError:  # pragma: no cover - other rclpy builds
+    RCLError = RuntimeError
+
+
+class RosArgumentsError(ValueError):
+    """rcl refused the command line's ROS arguments (a ``--params-file`` that does not exist or
+    does not parse, a malformed ``-p`` or ``-r``)."""
+
+    def __init__(self, err: Exception) -> None:
+        reason = re.sub(r",? at \S+:\d+", "", str(err)).strip()  # rcl's source locations
+        super().__init__(f"ROS arguments refused: {reason}")
+
+
+def strip_ros_args(argv: Sequence[str]) -> list[str]:
+    """``rclpy.utilities.remove_ros_args(argv)``, refusing bad ROS arguments on one line.
+
+    Raises:
+        RosArgumentsError: rcl could not parse them.
+    """
+    try:
+        return list(remove_ros_args(list(argv)))
+    except RCLError as err:
+        raise RosArgumentsError(err) from err
+
+
+def init_ros(args: Sequence[str] | None, **kwargs: Any) -> None:
+    """``rclpy.init(args=args, **kwargs)``; a refused argument raises :class:`RosArgumentsError`
+    with rcl's reason on one line (without its source locations), not rclpy's traceback.
+
+    Raises:
+        RosArgumentsError: rcl could not parse the ROS arguments.
+    """
+    try:
+        rclpy.init(args=list(args) if args else None, **kwargs)
+    except RCLError as err:
+        raise RosArgumentsError(err) from err
+
 #: Fast DDS transports. Realtime runs use UDPv4 only.  With shared memory (what rmw_fastrtps
 #: sets up under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) the plant's loop thread stopped for
 #: 334 ms, each time the same, when a new participant (``ros2 param``, ``ros2 topic echo``)
@@ -628,7 +669,11 @@ def run_node(make: Callable[[], Node], args: Sequence[str] | None = None,
         print(f"error: {GC_ENV}={gc_policy!r}: expected one of {', '.join(GC_POLICIES)}",
               file=sys.stderr)
         return 2
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        init_ros(argv, signal_handler_options=SignalHandlerOptions.NO)
+    except RosArgumentsError as err:
+        print(f"error: {role}: {err}", file=sys.stderr)
+        return 2
     try:
         node = make()
         declare_rt_priority(node, setup)

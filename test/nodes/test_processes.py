@@ -210,6 +210,26 @@ def test_invalid_parameter_exits_with_the_schema_message(domain_id: int) -> None
     assert "kp = -1 V/V is out of range; allowed [0, 1e+09] V/V" in res.stderr
 
 
+@pytest.mark.parametrize("name", ["plant", "controller", "ground_emulator", "recorder",
+                                  "player"])
+def test_a_mistyped_params_file_is_one_line_and_exit_2(name: str, domain_id: int,
+                                                        tmp_path: Path) -> None:
+    """``--params-file`` naming no file (a typo on the README's line): rcl's reason on one line
+    and exit code 2, as for an invalid parameter; it was rclpy's RCLError traceback (exit 1)."""
+    positional = [str(tmp_path / "bag")] if name in ("recorder", "player") else []
+    missing = str(tmp_path / "tunedd.yaml")
+    argv = [*processes.executable(f"hydro_iso_{name}"), *positional, "--ros-args",
+            "--params-file", missing]
+    res = subprocess.run(argv, capture_output=True, text=True, timeout=60,
+                         env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)})
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr, res.stderr
+    said = [line for line in res.stderr.splitlines() if "ROS arguments refused" in line]
+    assert len(said) == 1 and missing in said[0] and "Error opening YAML file" in said[0], \
+        res.stderr
+    assert " at /" not in said[0], said  # rcl's source locations left out
+
+
 # -- options that do not collide with ROS arguments --------------------------------------------
 
 def test_remap_option_forms_survive_ros_argument_parsing() -> None:
