@@ -66,12 +66,8 @@ from hydro_iso.bag.options import RecorderConfig, add_record_arguments, record_c
 from hydro_iso.bag.qos import Qos, adapt_request
 from hydro_iso.bag.writer import BagStorageError, BagWriter, TopicSpec, WriteFailure
 from hydro_iso.nodes import qos
+from hydro_iso.nodes.spin import RCLError
 from hydro_iso.nodes.timing import raise_own_priority
-
-try:
-    from rclpy._rclpy_pybind11 import RCLError
-except ImportError:  # pragma: no cover - other rclpy builds
-    RCLError = RuntimeError
 
 CLOCK_TOPIC = "/clock"
 ERROR_ACK_WAIT_S = 0.2  # after a storage error: how long the ERROR status waits for readers

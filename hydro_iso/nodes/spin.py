@@ -76,7 +76,7 @@ from hydro_iso.nodes.timing import PeriodStats, freeze_heap, steady_clock
 SPIN_TIMEOUT_S = 0.1
 
 try:
-    from rclpy._rclpy_pybind11 import RCLError
+    from rclpy._rclpy_pybind11 import RCLError as RCLError  # (the recorder's too)
 except ImportError:  # pragma: no cover - other rclpy builds
     RCLError = RuntimeError
 
